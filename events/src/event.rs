@@ -1,0 +1,366 @@
+//! The events themselves. Variant order is part of the wire format: append only.
+
+use bincode::{Decode, Encode};
+use serde::{Deserialize, Serialize};
+
+use crate::space::{Budget, ParamSpace};
+
+/// Identifier of one optimisation run, unique within a log.
+pub type RunId = u64;
+
+/// Where an object's point cloud came from.
+#[derive(Debug, Clone, PartialEq, Eq, Encode, Decode, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectSource {
+    /// A part of the built-in simulated catalogue.
+    Catalogue,
+    /// A mesh or cloud file given by a user.
+    File {
+        /// Path as the user gave it.
+        path: String,
+    },
+    /// A cloud published by an external vision process over the bus.
+    Vision {
+        /// Name the publisher gave itself.
+        publisher: String,
+    },
+}
+
+/// The phase of a run a trial belongs to.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Encode, Decode, Serialize, Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// A point of the space-filling initial design.
+    Init,
+    /// A point of the initial design carried over from a similar object's past run.
+    Transfer,
+    /// A point chosen by the acquisition function.
+    Infill,
+    /// A re-evaluation of the best predicted point.
+    Final,
+}
+
+impl Phase {
+    /// The snake_case name used in JSON and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Init => "init",
+            Phase::Transfer => "transfer",
+            Phase::Infill => "infill",
+            Phase::Final => "final",
+        }
+    }
+}
+
+/// Which acquisition function chooses infill points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Encode, Decode, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InfillKind {
+    /// Expected Quantile Improvement (Picheny et al. 2013), the paper's criterion.
+    Eqi,
+    /// EQI as mlrMBO computes it (τ for τ², nugget added to the sd), for comparison.
+    EqiPaperCompat,
+    /// Expected Improvement.
+    Ei,
+    /// Confidence bound (lower for minimisation, upper for maximisation).
+    ConfidenceBound,
+}
+
+/// Covariance kernel of the Gaussian-process surrogate (all tensor-product, anisotropic).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Encode, Decode, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KernelKind {
+    /// Matérn ν = 3/2, the paper's kernel.
+    Matern32,
+    /// Matérn ν = 5/2.
+    Matern52,
+    /// Squared exponential (Gaussian).
+    SquaredExponential,
+}
+
+/// Whether the score is to be maximised (grasp success) or minimised (a cost).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Encode, Decode, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Larger scores are better.
+    Maximize,
+    /// Smaller scores are better.
+    Minimize,
+}
+
+/// A parameter set placed in a new run's initial design because it worked on a similar
+/// object: where it came from and how well it did there.
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct TransferredPoint {
+    /// The similar object it was optimised for.
+    pub from_object: String,
+    /// The run that found it.
+    pub from_run: RunId,
+    /// The parameters, in the unit cube of the new run's space.
+    pub unit_params: Vec<f64>,
+    /// Mean final score it reached on `from_object`.
+    pub final_mean: f64,
+}
+
+/// An object entered the robot's world, with the point cloud of its shape.
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct ObjectObserved {
+    /// The object's name, unique in the semantic memory.
+    pub object: String,
+    /// Where the cloud came from.
+    pub source: ObjectSource,
+    /// Surface points in metres; may be empty when only the digest is recorded.
+    pub cloud: Vec<[f32; 3]>,
+    /// [`cloud_digest`] of the full cloud, so a cloud kept elsewhere can be matched.
+    pub cloud_digest: u64,
+}
+
+/// An optimisation run began: everything needed to replay or resume it.
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct RunStarted {
+    /// The run's id.
+    pub run: RunId,
+    /// The object being tuned for.
+    pub object: String,
+    /// The parameter space.
+    pub space: ParamSpace,
+    /// Split of the evaluation budget.
+    pub budget: Budget,
+    /// Seed of every random choice the optimiser makes in this run.
+    pub seed: u64,
+    /// EQI quantile level β.
+    pub beta: f64,
+    /// Acquisition function.
+    pub infill: InfillKind,
+    /// Surrogate kernel.
+    pub kernel: KernelKind,
+    /// Optimisation direction of the score.
+    pub direction: Direction,
+    /// Proposals evaluated at once (1 = sequential).
+    pub parallel: u32,
+    /// Parameter sets taken from similar objects into the initial design.
+    pub transferred: Vec<TransferredPoint>,
+}
+
+/// One parameter set was evaluated (or the evaluation failed).
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct TrialEvaluated {
+    /// The run it belongs to.
+    pub run: RunId,
+    /// 0-based position in the run's sequence of trials.
+    pub iteration: u32,
+    /// The phase of the run.
+    pub phase: Phase,
+    /// The parameters in the unit cube.
+    pub unit_params: Vec<f64>,
+    /// The same parameters in physical units.
+    pub params: Vec<f64>,
+    /// The score; `None` exactly when `failure` is set.
+    pub score: Option<f64>,
+    /// Grasp attempts made (0 when the black box does not report them).
+    pub attempts: u32,
+    /// Successful attempts among them.
+    pub successes: u32,
+    /// Wall-clock time of the evaluation, µs.
+    pub wall_time_us: u64,
+    /// Why the evaluation failed, when it did.
+    pub failure: Option<String>,
+}
+
+/// Why a run stopped.
+#[derive(Debug, Clone, PartialEq, Eq, Encode, Decode, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Termination {
+    /// The whole budget was spent.
+    Completed,
+    /// Too many consecutive evaluations failed.
+    TooManyFailures {
+        /// The number of consecutive failures that stopped it.
+        consecutive: u32,
+    },
+    /// The run was abandoned for another reason.
+    Aborted {
+        /// What happened.
+        reason: String,
+    },
+}
+
+/// An optimisation run ended.
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct RunFinished {
+    /// The run's id.
+    pub run: RunId,
+    /// The object it tuned for.
+    pub object: String,
+    /// The recommended point (best GP mean among evaluated points), unit cube.
+    pub best_unit_params: Vec<f64>,
+    /// The same in physical units.
+    pub best_params: Vec<f64>,
+    /// The surrogate's predicted score at the recommended point, if a model existed.
+    pub predicted: Option<f64>,
+    /// Scores of the final evaluations of the recommended point.
+    pub final_scores: Vec<f64>,
+    /// Why it ended.
+    pub termination: Termination,
+}
+
+impl RunFinished {
+    /// Mean of the final scores (`None` without final scores).
+    pub fn final_mean(&self) -> Option<f64> {
+        if self.final_scores.is_empty() {
+            return None;
+        }
+        Some(self.final_scores.iter().sum::<f64>() / self.final_scores.len() as f64)
+    }
+
+    /// Sample standard deviation of the final scores (`None` with fewer than two).
+    pub fn final_sd(&self) -> Option<f64> {
+        let n = self.final_scores.len();
+        let mean = self.final_mean()?;
+        if n < 2 {
+            return None;
+        }
+        let ss: f64 = self.final_scores.iter().map(|s| (s - mean).powi(2)).sum();
+        Some((ss / (n - 1) as f64).sqrt())
+    }
+}
+
+/// The similarity model embedded an object's cloud.
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct EmbeddingComputed {
+    /// The object.
+    pub object: String,
+    /// Identifier of the model and weights that produced it.
+    pub model_id: String,
+    /// The global feature vector.
+    pub vector: Vec<f32>,
+}
+
+/// Every fact Engram records. Each variant's payload is encoded on its own, behind
+/// the envelope's explicit type tag ([`EventType::tag`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// See [`ObjectObserved`].
+    ObjectObserved(ObjectObserved),
+    /// See [`RunStarted`].
+    RunStarted(RunStarted),
+    /// See [`TrialEvaluated`].
+    TrialEvaluated(TrialEvaluated),
+    /// See [`RunFinished`].
+    RunFinished(RunFinished),
+    /// See [`EmbeddingComputed`].
+    EmbeddingComputed(EmbeddingComputed),
+}
+
+/// The type of an event: its envelope tag, schema version and JSON name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EventType {
+    /// [`ObjectObserved`].
+    ObjectObserved,
+    /// [`RunStarted`].
+    RunStarted,
+    /// [`TrialEvaluated`].
+    TrialEvaluated,
+    /// [`RunFinished`].
+    RunFinished,
+    /// [`EmbeddingComputed`].
+    EmbeddingComputed,
+}
+
+impl EventType {
+    /// Every event type, in tag order.
+    pub const ALL: [EventType; 5] = [
+        EventType::ObjectObserved,
+        EventType::RunStarted,
+        EventType::TrialEvaluated,
+        EventType::RunFinished,
+        EventType::EmbeddingComputed,
+    ];
+
+    /// The envelope's type tag. Frozen: never renumber.
+    pub fn tag(self) -> u8 {
+        match self {
+            EventType::ObjectObserved => 1,
+            EventType::RunStarted => 2,
+            EventType::TrialEvaluated => 3,
+            EventType::RunFinished => 4,
+            EventType::EmbeddingComputed => 5,
+        }
+    }
+
+    /// The type with this tag, if any.
+    pub fn from_tag(tag: u8) -> Option<EventType> {
+        EventType::ALL.into_iter().find(|t| t.tag() == tag)
+    }
+
+    /// The current schema version of this type's payload.
+    pub fn schema_version(self) -> u16 {
+        1
+    }
+
+    /// The snake_case name used in the JSON-lines export (`trial_evaluated`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            EventType::ObjectObserved => "object_observed",
+            EventType::RunStarted => "run_started",
+            EventType::TrialEvaluated => "trial_evaluated",
+            EventType::RunFinished => "run_finished",
+            EventType::EmbeddingComputed => "embedding_computed",
+        }
+    }
+
+    /// The type with this snake_case name, if any.
+    pub fn from_name(name: &str) -> Option<EventType> {
+        EventType::ALL.into_iter().find(|t| t.name() == name)
+    }
+}
+
+impl Event {
+    /// This event's type.
+    pub fn event_type(&self) -> EventType {
+        match self {
+            Event::ObjectObserved(_) => EventType::ObjectObserved,
+            Event::RunStarted(_) => EventType::RunStarted,
+            Event::TrialEvaluated(_) => EventType::TrialEvaluated,
+            Event::RunFinished(_) => EventType::RunFinished,
+            Event::EmbeddingComputed(_) => EventType::EmbeddingComputed,
+        }
+    }
+
+    /// The run this event belongs to, for run and trial events.
+    pub fn run(&self) -> Option<RunId> {
+        match self {
+            Event::RunStarted(e) => Some(e.run),
+            Event::TrialEvaluated(e) => Some(e.run),
+            Event::RunFinished(e) => Some(e.run),
+            Event::ObjectObserved(_) | Event::EmbeddingComputed(_) => None,
+        }
+    }
+
+    /// The object this event names, when it names one directly.
+    pub fn object(&self) -> Option<&str> {
+        match self {
+            Event::ObjectObserved(e) => Some(&e.object),
+            Event::RunStarted(e) => Some(&e.object),
+            Event::RunFinished(e) => Some(&e.object),
+            Event::EmbeddingComputed(e) => Some(&e.object),
+            Event::TrialEvaluated(_) => None,
+        }
+    }
+}
+
+/// A 64-bit FNV-1a digest of a cloud's coordinates (content identity, not security).
+pub fn cloud_digest(cloud: &[[f32; 3]]) -> u64 {
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    for point in cloud {
+        for coord in point {
+            for byte in coord.to_le_bytes() {
+                hash ^= u64::from(byte);
+                hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+    }
+    hash
+}

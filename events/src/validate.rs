@@ -1,0 +1,291 @@
+//! Well-formedness of events, checked before an event is appended and after it is decoded.
+
+use crate::event::{
+    EmbeddingComputed, Event, ObjectObserved, RunFinished, RunStarted, TrialEvaluated,
+};
+use crate::space::ParamSpace;
+
+/// Longest object, parameter or model name, bytes.
+pub const NAME_BYTES_MAX: usize = 256;
+/// Most parameters a space may have.
+pub const PARAMS_MAX: usize = 64;
+/// Most points an `ObjectObserved` cloud may hold.
+pub const CLOUD_POINTS_MAX: usize = 1 << 20;
+/// Longest embedding vector.
+pub const EMBEDDING_DIM_MAX: usize = 1 << 16;
+/// Longest failure reason or abort message, bytes.
+const MESSAGE_BYTES_MAX: usize = 4096;
+
+/// What is wrong with an event. Each variant names the offending field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValidationError {
+    /// A name is empty or too long.
+    #[error("{field}: name must be 1..={NAME_BYTES_MAX} bytes, got {len}")]
+    BadName {
+        /// The field.
+        field: &'static str,
+        /// Its length in bytes.
+        len: usize,
+    },
+    /// A number is NaN or infinite.
+    #[error("{field}: value {value} is not finite")]
+    NotFinite {
+        /// The field.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// A unit-cube coordinate is outside [0, 1].
+    #[error("{field}[{index}] = {value} is outside [0, 1]")]
+    OutOfUnitRange {
+        /// The field.
+        field: &'static str,
+        /// The coordinate.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// Two vectors that must have the same length do not.
+    #[error("{field}: expected {expected} values, got {actual}")]
+    WrongLength {
+        /// The field.
+        field: &'static str,
+        /// The required length.
+        expected: usize,
+        /// The actual length.
+        actual: usize,
+    },
+    /// A collection exceeds its limit.
+    #[error("{field}: {len} exceeds the limit of {max}")]
+    TooMany {
+        /// The field.
+        field: &'static str,
+        /// Its size.
+        len: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// A parameter's range is empty or reversed.
+    #[error("parameter {name:?}: low {low} must be < high {high}")]
+    EmptyRange {
+        /// The parameter.
+        name: String,
+        /// Its low bound.
+        low: f64,
+        /// Its high bound.
+        high: f64,
+    },
+    /// Two parameters share a name.
+    #[error("parameter name {0:?} appears twice")]
+    DuplicateParam(String),
+    /// Score and failure are both set or both missing, or counts are inconsistent.
+    #[error("{0}")]
+    Inconsistent(&'static str),
+}
+
+type Result = std::result::Result<(), ValidationError>;
+
+fn name(field: &'static str, s: &str) -> Result {
+    if s.is_empty() || s.len() > NAME_BYTES_MAX {
+        return Err(ValidationError::BadName {
+            field,
+            len: s.len(),
+        });
+    }
+    Ok(())
+}
+
+fn finite(field: &'static str, value: f64) -> Result {
+    if !value.is_finite() {
+        return Err(ValidationError::NotFinite { field, value });
+    }
+    Ok(())
+}
+
+fn unit_vector(field: &'static str, values: &[f64], dim: Option<usize>) -> Result {
+    if let Some(dim) = dim {
+        same_len(field, dim, values.len())?;
+    }
+    limit(field, values.len(), PARAMS_MAX)?;
+    for (index, &value) in values.iter().enumerate() {
+        finite(field, value)?;
+        if !(0.0..=1.0).contains(&value) {
+            return Err(ValidationError::OutOfUnitRange {
+                field,
+                index,
+                value,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn finite_vector(field: &'static str, values: &[f64], dim: usize) -> Result {
+    same_len(field, dim, values.len())?;
+    values.iter().try_for_each(|&v| finite(field, v))
+}
+
+fn same_len(field: &'static str, expected: usize, actual: usize) -> Result {
+    if expected != actual {
+        return Err(ValidationError::WrongLength {
+            field,
+            expected,
+            actual,
+        });
+    }
+    Ok(())
+}
+
+fn limit(field: &'static str, len: usize, max: usize) -> Result {
+    if len > max {
+        return Err(ValidationError::TooMany { field, len, max });
+    }
+    Ok(())
+}
+
+fn message(field: &'static str, s: &str) -> Result {
+    limit(field, s.len(), MESSAGE_BYTES_MAX)
+}
+
+impl ParamSpace {
+    /// Checks names, ranges and uniqueness of the parameters.
+    pub fn validate(&self) -> Result {
+        if self.params.is_empty() {
+            return Err(ValidationError::Inconsistent("parameter space is empty"));
+        }
+        limit("space.params", self.params.len(), PARAMS_MAX)?;
+        for (i, p) in self.params.iter().enumerate() {
+            name("space.params.name", &p.name)?;
+            finite("space.params.low", p.low)?;
+            finite("space.params.high", p.high)?;
+            if p.low >= p.high {
+                return Err(ValidationError::EmptyRange {
+                    name: p.name.clone(),
+                    low: p.low,
+                    high: p.high,
+                });
+            }
+            if self.params[..i].iter().any(|q| q.name == p.name) {
+                return Err(ValidationError::DuplicateParam(p.name.clone()));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl ObjectObserved {
+    fn validate(&self) -> Result {
+        name("object", &self.object)?;
+        limit("cloud", self.cloud.len(), CLOUD_POINTS_MAX)?;
+        for point in &self.cloud {
+            for &c in point {
+                finite("cloud", f64::from(c))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl RunStarted {
+    fn validate(&self) -> Result {
+        name("object", &self.object)?;
+        self.space.validate()?;
+        finite("beta", self.beta)?;
+        if !(self.beta > 0.0 && self.beta < 1.0) {
+            return Err(ValidationError::Inconsistent("beta must be in (0, 1)"));
+        }
+        if self.budget.total() == 0 {
+            return Err(ValidationError::Inconsistent("budget is empty"));
+        }
+        if self.parallel == 0 {
+            return Err(ValidationError::Inconsistent("parallel must be at least 1"));
+        }
+        limit(
+            "transferred",
+            self.transferred.len(),
+            self.budget.init as usize,
+        )?;
+        for t in &self.transferred {
+            name("transferred.from_object", &t.from_object)?;
+            unit_vector(
+                "transferred.unit_params",
+                &t.unit_params,
+                Some(self.space.dim()),
+            )?;
+            finite("transferred.final_mean", t.final_mean)?;
+        }
+        Ok(())
+    }
+}
+
+impl TrialEvaluated {
+    fn validate(&self) -> Result {
+        unit_vector("unit_params", &self.unit_params, None)?;
+        finite_vector("params", &self.params, self.unit_params.len())?;
+        match (&self.score, &self.failure) {
+            (Some(score), None) => finite("score", *score)?,
+            (None, Some(reason)) => message("failure", reason)?,
+            _ => {
+                return Err(ValidationError::Inconsistent(
+                    "a trial has exactly one of score and failure",
+                ))
+            }
+        }
+        if self.successes > self.attempts {
+            return Err(ValidationError::Inconsistent("successes exceed attempts"));
+        }
+        Ok(())
+    }
+}
+
+impl RunFinished {
+    fn validate(&self) -> Result {
+        name("object", &self.object)?;
+        unit_vector("best_unit_params", &self.best_unit_params, None)?;
+        finite_vector(
+            "best_params",
+            &self.best_params,
+            self.best_unit_params.len(),
+        )?;
+        if let Some(p) = self.predicted {
+            finite("predicted", p)?;
+        }
+        self.final_scores
+            .iter()
+            .try_for_each(|&s| finite("final_scores", s))?;
+        if let crate::Termination::Aborted { reason } = &self.termination {
+            message("termination.reason", reason)?;
+        }
+        Ok(())
+    }
+}
+
+impl EmbeddingComputed {
+    fn validate(&self) -> Result {
+        name("object", &self.object)?;
+        name("model_id", &self.model_id)?;
+        if self.vector.is_empty() {
+            return Err(ValidationError::Inconsistent("embedding vector is empty"));
+        }
+        limit("vector", self.vector.len(), EMBEDDING_DIM_MAX)?;
+        self.vector
+            .iter()
+            .try_for_each(|&v| finite("vector", f64::from(v)))
+    }
+}
+
+impl Event {
+    /// Checks that the event is well-formed: names, finiteness, ranges, lengths, limits.
+    ///
+    /// The store calls this before appending and the envelope after decoding, so an
+    /// ill-formed event never enters or leaves the log.
+    pub fn validate(&self) -> Result {
+        match self {
+            Event::ObjectObserved(e) => e.validate(),
+            Event::RunStarted(e) => e.validate(),
+            Event::TrialEvaluated(e) => e.validate(),
+            Event::RunFinished(e) => e.validate(),
+            Event::EmbeddingComputed(e) => e.validate(),
+        }
+    }
+}

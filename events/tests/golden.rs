@@ -1,0 +1,63 @@
+//! Golden-byte fixtures: the records of today's events must decode forever.
+//!
+//! Each event type has `tests/golden/<type>.v<schema>.bin`. A change to an event's fields,
+//! their order, an enum's variant order or the codec configuration changes these bytes
+//! and fails here. If the change is deliberate, add a new schema version (keep the old
+//! fixture and its decoder), then write the new fixture with `ENGRAM_BLESS=1 cargo test`.
+
+mod samples;
+
+use std::path::PathBuf;
+
+use engram_events::{envelope, EventType};
+
+const SEQ: u64 = 7;
+const RECORDED_AT_US: u64 = 1_765_000_000_123_456;
+
+fn fixture(ty: EventType) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(format!("{}.v{}.bin", ty.name(), ty.schema_version()))
+}
+
+#[test]
+fn every_event_type_has_a_sample() {
+    let types: Vec<_> = samples::samples().iter().map(|e| e.event_type()).collect();
+    assert_eq!(types, EventType::ALL.to_vec());
+}
+
+#[test]
+fn encoding_matches_the_golden_bytes() {
+    let bless = std::env::var_os("ENGRAM_BLESS").is_some();
+    for event in samples::samples() {
+        let ty = event.event_type();
+        let bytes = envelope::encode(SEQ, RECORDED_AT_US, &event).unwrap();
+        let path = fixture(ty);
+        if bless {
+            std::fs::write(&path, &bytes).unwrap();
+            continue;
+        }
+        let golden = std::fs::read(&path)
+            .unwrap_or_else(|e| panic!("missing fixture {}: {e}", path.display()));
+        assert_eq!(
+            bytes,
+            golden,
+            "{} encodes differently from {}",
+            ty.name(),
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn golden_bytes_decode_to_the_samples() {
+    for event in samples::samples() {
+        let path = fixture(event.event_type());
+        let golden = std::fs::read(&path)
+            .unwrap_or_else(|e| panic!("missing fixture {}: {e}", path.display()));
+        let record = envelope::decode(SEQ, &golden).unwrap();
+        assert_eq!(record.seq, SEQ);
+        assert_eq!(record.recorded_at_us, RECORDED_AT_US);
+        assert_eq!(record.event, event);
+    }
+}

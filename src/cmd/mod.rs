@@ -1,0 +1,15 @@
+//! One module per command family; each turns arguments into library calls and prints.
+
+pub mod demo;
+pub mod log;
+pub mod memory;
+
+use std::path::Path;
+
+use anyhow::Context;
+use engram_store::Store;
+
+/// Opens the store in the data directory, with a message that names it.
+pub fn open(data: &Path) -> anyhow::Result<Store> {
+    Store::open(data).with_context(|| format!("opening the event log in {}", data.display()))
+}

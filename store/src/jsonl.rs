@@ -1,0 +1,157 @@
+//! The log as JSON lines, for analysis in pandas or R, and back.
+//!
+//! One record per line, keys in this order:
+//! ```text
+//! {"seq":12,"type":"trial_evaluated","schema":1,"recorded_at":"2026-12-14T16:07:32.123456Z","payload":{…}}
+//! ```
+//! `type` is the snake_case event name, `schema` its payload version, `recorded_at`
+//! RFC 3339 UTC with µs, `payload` the event's fields (trial payloads carry `run` and
+//! `iteration`, run payloads carry `run`). This format is stable: fields are only added.
+
+use std::io::{BufRead, Write};
+use std::time::{Duration, UNIX_EPOCH};
+
+use engram_events::{Event, EventType, Record};
+use serde::{Deserialize, Serialize};
+
+use crate::error::StoreError;
+use crate::log::Store;
+
+#[derive(Serialize)]
+struct LineOut<'a> {
+    seq: u64,
+    #[serde(rename = "type")]
+    ty: &'static str,
+    schema: u16,
+    recorded_at: String,
+    payload: Payload<'a>,
+}
+
+#[derive(Serialize)]
+#[serde(untagged)]
+enum Payload<'a> {
+    ObjectObserved(&'a engram_events::ObjectObserved),
+    RunStarted(&'a engram_events::RunStarted),
+    TrialEvaluated(&'a engram_events::TrialEvaluated),
+    RunFinished(&'a engram_events::RunFinished),
+    EmbeddingComputed(&'a engram_events::EmbeddingComputed),
+}
+
+#[derive(Deserialize)]
+struct LineIn {
+    seq: u64,
+    #[serde(rename = "type")]
+    ty: String,
+    schema: u16,
+    recorded_at: String,
+    payload: serde_json::Value,
+}
+
+/// Formats µs since the epoch as RFC 3339 UTC with µs precision.
+pub fn format_time(us: u64) -> String {
+    humantime::format_rfc3339_micros(UNIX_EPOCH + Duration::from_micros(us)).to_string()
+}
+
+fn parse_time(s: &str) -> Result<u64, String> {
+    let t = humantime::parse_rfc3339(s).map_err(|e| format!("recorded_at {s:?}: {e}"))?;
+    t.duration_since(UNIX_EPOCH)
+        .map(|d| d.as_micros() as u64)
+        .map_err(|_| format!("recorded_at {s:?} is before 1970"))
+}
+
+/// One record as a JSON line (without the newline).
+pub fn to_line(record: &Record) -> String {
+    let payload = match &record.event {
+        Event::ObjectObserved(e) => Payload::ObjectObserved(e),
+        Event::RunStarted(e) => Payload::RunStarted(e),
+        Event::TrialEvaluated(e) => Payload::TrialEvaluated(e),
+        Event::RunFinished(e) => Payload::RunFinished(e),
+        Event::EmbeddingComputed(e) => Payload::EmbeddingComputed(e),
+    };
+    let ty = record.event.event_type();
+    let line = LineOut {
+        seq: record.seq,
+        ty: ty.name(),
+        schema: ty.schema_version(),
+        recorded_at: format_time(record.recorded_at_us),
+        payload,
+    };
+    // Serialising plain structs of finite numbers and strings cannot fail.
+    serde_json::to_string(&line).unwrap_or_default()
+}
+
+/// Parses one JSON line into its seq, recorded time and (validated) event.
+pub fn from_line(line: &str) -> Result<(u64, u64, Event), String> {
+    let raw: LineIn = serde_json::from_str(line).map_err(|e| e.to_string())?;
+    let ty = EventType::from_name(&raw.ty).ok_or_else(|| format!("unknown type {:?}", raw.ty))?;
+    if raw.schema != ty.schema_version() {
+        return Err(format!("{} schema {} is not supported", raw.ty, raw.schema));
+    }
+    let bad = |e: serde_json::Error| format!("{} payload: {e}", raw.ty);
+    let p = raw.payload;
+    let event = match ty {
+        EventType::ObjectObserved => Event::ObjectObserved(serde_json::from_value(p).map_err(bad)?),
+        EventType::RunStarted => Event::RunStarted(serde_json::from_value(p).map_err(bad)?),
+        EventType::TrialEvaluated => Event::TrialEvaluated(serde_json::from_value(p).map_err(bad)?),
+        EventType::RunFinished => Event::RunFinished(serde_json::from_value(p).map_err(bad)?),
+        EventType::EmbeddingComputed => {
+            Event::EmbeddingComputed(serde_json::from_value(p).map_err(bad)?)
+        }
+    };
+    event
+        .validate()
+        .map_err(|e| format!("invalid {} event: {e}", raw.ty))?;
+    Ok((raw.seq, parse_time(&raw.recorded_at)?, event))
+}
+
+/// Writes the records in `range` as JSON lines; returns how many were written.
+pub fn export(
+    store: &Store,
+    range: std::ops::Range<u64>,
+    mut out: impl Write,
+) -> Result<u64, StoreError> {
+    let io = |source| StoreError::Io {
+        context: "writing the export".into(),
+        source,
+    };
+    let mut n = 0;
+    for record in store.read_range(range) {
+        writeln!(out, "{}", to_line(&record?)).map_err(io)?;
+        n += 1;
+    }
+    out.flush().map_err(io)?;
+    Ok(n)
+}
+
+/// Reads JSON lines and appends their events in one atomic batch, keeping each
+/// `recorded_at`. The file's seqs must be contiguous and increasing; the events get the
+/// store's next seqs (so importing a full export into an empty store reproduces it).
+/// Any bad line aborts the import before anything is written.
+pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>, StoreError> {
+    let mut events = Vec::new();
+    let mut previous: Option<u64> = None;
+    for (i, line) in input.lines().enumerate() {
+        let line_no = i as u64 + 1;
+        let line = line.map_err(|source| StoreError::Io {
+            context: format!("reading line {line_no}"),
+            source,
+        })?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad = |reason: String| StoreError::BadLine {
+            line: line_no,
+            reason,
+        };
+        let (seq, at, event) = from_line(&line).map_err(bad)?;
+        if let Some(prev) = previous {
+            if seq != prev + 1 {
+                return Err(bad(format!("seq {seq} does not follow seq {prev}")));
+            }
+        }
+        previous = Some(seq);
+        events.push((at, event));
+    }
+    let stamped: Vec<(u64, &Event)> = events.iter().map(|(at, e)| (*at, e)).collect();
+    store.append_stamped(&stamped)
+}

@@ -1,0 +1,85 @@
+//! Episodic memory: every trial, grouped by object and run.
+
+use std::collections::BTreeMap;
+
+use bincode::{Decode, Encode};
+use engram_events::{Event, RunId};
+
+use crate::projection::Projection;
+
+/// One run's place in the log: where it started, its trials, where it finished.
+#[derive(Debug, Clone, PartialEq, Default, Encode, Decode)]
+pub struct EpisodicRun {
+    /// The object, once the run's `RunStarted` has been seen.
+    pub object: Option<String>,
+    /// Seq of the `RunStarted` event.
+    pub started_seq: Option<u64>,
+    /// Seqs of the run's `TrialEvaluated` events, in log order.
+    pub trial_seqs: Vec<u64>,
+    /// Seq of the `RunFinished` event, once the run has ended.
+    pub finished_seq: Option<u64>,
+}
+
+/// Every trial of every run, indexed by run and by object.
+///
+/// The memory holds sequence numbers, not copies: the trial events themselves stay in
+/// the log, which is the only truth (`Store::trials` resolves them).
+#[derive(Debug, Clone, PartialEq, Default, Encode, Decode)]
+pub struct EpisodicMemory {
+    runs: BTreeMap<RunId, EpisodicRun>,
+}
+
+impl EpisodicMemory {
+    /// All runs, by id.
+    pub fn runs(&self) -> &BTreeMap<RunId, EpisodicRun> {
+        &self.runs
+    }
+
+    /// One run.
+    pub fn run(&self, run: RunId) -> Option<&EpisodicRun> {
+        self.runs.get(&run)
+    }
+
+    /// The runs made on `object`, in id order.
+    pub fn runs_of<'a>(
+        &'a self,
+        object: &'a str,
+    ) -> impl Iterator<Item = (RunId, &'a EpisodicRun)> {
+        self.runs
+            .iter()
+            .filter(move |(_, r)| r.object.as_deref() == Some(object))
+            .map(|(id, r)| (*id, r))
+    }
+
+    /// The smallest run id not yet used.
+    pub fn next_run_id(&self) -> RunId {
+        self.runs.keys().next_back().map_or(0, |last| last + 1)
+    }
+
+    /// Total number of trials.
+    pub fn trial_count(&self) -> usize {
+        self.runs.values().map(|r| r.trial_seqs.len()).sum()
+    }
+}
+
+impl Projection for EpisodicMemory {
+    const NAME: &'static str = "episodic";
+    const VERSION: u32 = 1;
+
+    fn apply(&mut self, seq: u64, event: &Event) {
+        match event {
+            Event::RunStarted(e) => {
+                let run = self.runs.entry(e.run).or_default();
+                run.object = Some(e.object.clone());
+                run.started_seq = Some(seq);
+            }
+            Event::TrialEvaluated(e) => self.runs.entry(e.run).or_default().trial_seqs.push(seq),
+            Event::RunFinished(e) => {
+                let run = self.runs.entry(e.run).or_default();
+                run.finished_seq = Some(seq);
+                run.object.get_or_insert_with(|| e.object.clone());
+            }
+            Event::ObjectObserved(_) | Event::EmbeddingComputed(_) => {}
+        }
+    }
+}

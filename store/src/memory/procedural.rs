@@ -1,0 +1,78 @@
+//! Procedural memory: what worked, per object — the best parameters of each finished run.
+
+use std::collections::BTreeMap;
+
+use bincode::{Decode, Encode};
+use engram_events::{Event, RunId};
+
+use crate::projection::Projection;
+
+/// The outcome of one finished run: its recommended parameters and how they scored.
+#[derive(Debug, Clone, PartialEq, Encode, Decode)]
+pub struct ProceduralEntry {
+    /// The run.
+    pub run: RunId,
+    /// Seq of its `RunFinished` event.
+    pub seq: u64,
+    /// Recommended parameters, unit cube.
+    pub best_unit_params: Vec<f64>,
+    /// Recommended parameters, physical units.
+    pub best_params: Vec<f64>,
+    /// The surrogate's prediction at that point.
+    pub predicted: Option<f64>,
+    /// Mean of the final evaluations.
+    pub final_mean: f64,
+    /// Sample sd of the final evaluations (`None` with fewer than two).
+    pub final_sd: Option<f64>,
+    /// Number of final evaluations.
+    pub final_count: usize,
+}
+
+/// Per object, the entries of its finished runs, best final mean first.
+///
+/// Runs that ended without final evaluations have no score to rank and are left out.
+#[derive(Debug, Clone, PartialEq, Default, Encode, Decode)]
+pub struct ProceduralMemory {
+    by_object: BTreeMap<String, Vec<ProceduralEntry>>,
+}
+
+impl ProceduralMemory {
+    /// Objects with at least one ranked run, with their entries.
+    pub fn objects(&self) -> &BTreeMap<String, Vec<ProceduralEntry>> {
+        &self.by_object
+    }
+
+    /// The ranked entries of `object` (best first); empty if it has none.
+    pub fn ranked(&self, object: &str) -> &[ProceduralEntry] {
+        self.by_object.get(object).map_or(&[], Vec::as_slice)
+    }
+}
+
+impl Projection for ProceduralMemory {
+    const NAME: &'static str = "procedural";
+    const VERSION: u32 = 1;
+
+    fn apply(&mut self, seq: u64, event: &Event) {
+        let Event::RunFinished(e) = event else { return };
+        let Some(final_mean) = e.final_mean() else {
+            return;
+        };
+        let entries = self.by_object.entry(e.object.clone()).or_default();
+        entries.retain(|x| x.run != e.run);
+        entries.push(ProceduralEntry {
+            run: e.run,
+            seq,
+            best_unit_params: e.best_unit_params.clone(),
+            best_params: e.best_params.clone(),
+            predicted: e.predicted,
+            final_mean,
+            final_sd: e.final_sd(),
+            final_count: e.final_scores.len(),
+        });
+        entries.sort_by(|a, b| {
+            b.final_mean
+                .total_cmp(&a.final_mean)
+                .then(a.run.cmp(&b.run))
+        });
+    }
+}

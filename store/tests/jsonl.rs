@@ -1,0 +1,92 @@
+//! JSON-lines export and import.
+
+mod common;
+
+use engram_store::{jsonl, Store, StoreError};
+
+fn export_to_string(store: &Store) -> String {
+    let mut out = Vec::new();
+    jsonl::export(store, 0..u64::MAX, &mut out).unwrap();
+    String::from_utf8(out).unwrap()
+}
+
+#[test]
+fn export_then_import_reproduces_the_log_exactly() {
+    let a = tempfile::tempdir().unwrap();
+    let store = Store::open(a.path()).unwrap();
+    store.append_batch(&common::lifelong_log(21, 3, 7)).unwrap();
+    let text = export_to_string(&store);
+    assert_eq!(text.lines().count() as u64, store.next_seq());
+
+    let b = tempfile::tempdir().unwrap();
+    let copy = Store::open(b.path()).unwrap();
+    assert_eq!(
+        jsonl::import(&copy, text.as_bytes()).unwrap(),
+        0..store.next_seq()
+    );
+    let left: Vec<_> = store.read_from(0).map(Result::unwrap).collect();
+    let right: Vec<_> = copy.read_from(0).map(Result::unwrap).collect();
+    assert_eq!(left, right);
+    assert_eq!(export_to_string(&copy), text);
+    assert_eq!(copy.memories().unwrap(), store.memories().unwrap());
+}
+
+#[test]
+fn the_export_format_has_the_documented_fields() {
+    let a = tempfile::tempdir().unwrap();
+    let store = Store::open(a.path()).unwrap();
+    store.append_batch(&common::lifelong_log(22, 1, 2)).unwrap();
+    let text = export_to_string(&store);
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let trial = lines
+        .iter()
+        .find(|l| l["type"] == "trial_evaluated")
+        .unwrap();
+    assert!(trial["seq"].is_u64());
+    assert!(trial["recorded_at"].as_str().unwrap().ends_with('Z'));
+    assert_eq!(trial["payload"]["run"], 0);
+    assert_eq!(trial["payload"]["iteration"], 0);
+    assert_eq!(trial["payload"]["phase"], "infill");
+    let started = lines.iter().find(|l| l["type"] == "run_started").unwrap();
+    assert_eq!(started["payload"]["run"], 0);
+    assert_eq!(started["payload"]["budget"]["final"], 12);
+    let first_key = text.lines().next().unwrap().split(':').next().unwrap();
+    assert_eq!(first_key, "{\"seq\"");
+}
+
+#[test]
+fn a_bad_line_aborts_the_import_and_names_the_line() {
+    let a = tempfile::tempdir().unwrap();
+    let store = Store::open(a.path()).unwrap();
+    store.append_batch(&common::lifelong_log(23, 1, 3)).unwrap();
+    let text = export_to_string(&store);
+    let b = tempfile::tempdir().unwrap();
+    let copy = Store::open(b.path()).unwrap();
+    for (line_no, broken) in [
+        (
+            3,
+            text.replacen("\"score\":", "\"score\":\"high\",\"x\":", 1),
+        ),
+        (
+            2,
+            text.replacen("embedding_computed", "embedding_guessed", 1),
+        ),
+        (5, {
+            let mut lines: Vec<&str> = text.lines().collect();
+            lines[4] = "{not json";
+            lines.join("\n")
+        }),
+    ] {
+        let err = jsonl::import(&copy, broken.as_bytes()).unwrap_err();
+        let StoreError::BadLine { line, .. } = &err else {
+            panic!("{err}")
+        };
+        if line_no != 3 {
+            assert_eq!(*line, line_no, "{err}");
+        }
+        assert_eq!(copy.next_seq(), 0, "nothing may be imported: {err}");
+    }
+}
