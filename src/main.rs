@@ -1,7 +1,9 @@
 //! `engram`: the command line of Engram. The only place that reads arguments, files named
 //! by the user and the environment; everything else lives in the library crates.
 
+mod blackbox;
 mod cmd;
+mod space_file;
 mod table;
 
 use std::path::PathBuf;
@@ -77,6 +79,8 @@ enum Command {
         /// Input file.
         file: PathBuf,
     },
+    /// Tune any black box: one Bayesian-optimisation run, every trial in the log.
+    Optimize(OptimizeCli),
     /// Write a small synthetic session into the log and read its memories back.
     Demo {
         /// Runs per object.
@@ -86,6 +90,91 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+/// Arguments of `engram optimize`.
+#[derive(Debug, clap::Args)]
+struct OptimizeCli {
+    /// Parameter space (TOML: `[[param]] name, low, high, unit`).
+    #[arg(long, value_name = "SPACE.toml", required_unless_present = "resume")]
+    space: Option<PathBuf>,
+    /// Command of the black box, speaking JSON lines on stdin/stdout.
+    #[arg(long, value_name = "CMD ARGS…")]
+    evaluator: String,
+    /// Budget split init,infill,final.
+    #[arg(long, default_value = "18,50,12", value_parser = parse_budget)]
+    budget: engram_events::Budget,
+    /// EQI quantile level β.
+    #[arg(long, default_value_t = 0.7)]
+    beta: f64,
+    /// Acquisition function.
+    #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
+    infill: InfillArg,
+    /// EQI as mlrMBO computes it (τ for τ², nugget in s), for comparison with the paper.
+    #[arg(long)]
+    paper_compat: bool,
+    /// Kernel of the surrogate.
+    #[arg(long, value_enum, default_value_t = KernelArg::Matern32)]
+    kernel: KernelArg,
+    /// Seed of the run (default: drawn from the clock, recorded in the log).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Name of the object the run tunes for.
+    #[arg(long, default_value = "blackbox", value_name = "NAME")]
+    object: String,
+    /// Minimise the score instead of maximising it.
+    #[arg(long)]
+    minimize: bool,
+    /// Print the result as one JSON line.
+    #[arg(long)]
+    json: bool,
+    /// Continue an interrupted run.
+    #[arg(long, value_name = "RUN", conflicts_with = "space")]
+    resume: Option<u64>,
+    /// Proposals evaluated at once, each by its own evaluator process.
+    #[arg(long, default_value_t = 1, value_name = "Q")]
+    parallel: u32,
+    /// Consecutive failed trials that stop the run (resumable).
+    #[arg(long, default_value_t = 5)]
+    max_failures: u32,
+    /// Seconds to wait for the evaluator's answer to one trial.
+    #[arg(long, default_value_t = 600.0, value_name = "SECS")]
+    trial_timeout: f64,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum InfillArg {
+    /// Expected Quantile Improvement.
+    Eqi,
+    /// Expected Improvement.
+    Ei,
+    /// Confidence bound.
+    Cb,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum KernelArg {
+    /// Matérn 3/2.
+    Matern32,
+    /// Matérn 5/2.
+    Matern52,
+    /// Squared exponential.
+    Gauss,
+}
+
+fn parse_budget(s: &str) -> Result<engram_events::Budget, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [init, infill, final_evals] = parts.as_slice() else {
+        return Err(format!(
+            "expected init,infill,final (e.g. 18,50,12), got {s:?}"
+        ));
+    };
+    let n = |v: &str| v.parse::<u32>().map_err(|e| format!("{v:?}: {e}"));
+    Ok(engram_events::Budget {
+        init: n(init)?,
+        infill: n(infill)?,
+        final_evals: n(final_evals)?,
+    })
 }
 
 /// The three memories.
@@ -129,6 +218,37 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Import { file } => {
             cmd::log::import(&cmd::open(&data)?, &file)?;
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Optimize(o) => {
+            let infill = match (o.infill, o.paper_compat) {
+                (InfillArg::Eqi, false) => engram_events::InfillKind::Eqi,
+                (InfillArg::Eqi, true) => engram_events::InfillKind::EqiPaperCompat,
+                (_, true) => anyhow::bail!("--paper-compat applies to --infill eqi only"),
+                (InfillArg::Ei, false) => engram_events::InfillKind::Ei,
+                (InfillArg::Cb, false) => engram_events::InfillKind::ConfidenceBound,
+            };
+            let kernel = match o.kernel {
+                KernelArg::Matern32 => engram_events::KernelKind::Matern32,
+                KernelArg::Matern52 => engram_events::KernelKind::Matern52,
+                KernelArg::Gauss => engram_events::KernelKind::SquaredExponential,
+            };
+            let args = cmd::optimize::OptimizeArgs {
+                space: o.space,
+                evaluator: o.evaluator,
+                budget: o.budget,
+                beta: o.beta,
+                infill,
+                kernel,
+                seed: o.seed,
+                object: o.object,
+                minimize: o.minimize,
+                json: o.json,
+                resume: o.resume,
+                parallel: o.parallel,
+                max_failures: o.max_failures,
+                trial_timeout_s: o.trial_timeout,
+            };
+            cmd::optimize::run(&cmd::open(&data)?, &args)
         }
         Command::Demo { runs, seed } => {
             cmd::demo::run(&cmd::open(&data)?, runs, seed)?;

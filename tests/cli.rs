@@ -27,14 +27,14 @@ fn demo_writes_a_log_that_every_command_reads_back() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     let out = ok(&data, &["demo", "--runs", "2", "--seed", "3"]);
-    assert!(out.contains("verify: 105 records"), "{out}");
+    assert!(out.contains("verify: 129 records"), "{out}");
 
     let episodic: serde_json::Value =
         serde_json::from_str(&ok(&data, &["memory", "episodic", "--json"])).unwrap();
     let runs = episodic.as_array().unwrap();
     assert_eq!(runs.len(), 6);
-    assert_eq!(runs[0]["trials"].as_array().unwrap().len(), 15);
-    assert_eq!(runs[0]["trials"][14]["phase"], "final");
+    assert_eq!(runs[0]["trials"].as_array().unwrap().len(), 19);
+    assert_eq!(runs[0]["trials"][18]["phase"], "final");
 
     let procedural: serde_json::Value = serde_json::from_str(&ok(
         &data,
@@ -75,8 +75,8 @@ fn export_import_export_is_identical() {
     ok(&a, &["demo", "--runs", "1"]);
     let first = dir.path().join("first.jsonl");
     let second = dir.path().join("second.jsonl");
-    assert!(ok(&a, &["export", "--out", first.to_str().unwrap()]).contains("exported 54 events"));
-    assert!(ok(&b, &["import", first.to_str().unwrap()]).contains("seq 0..54"));
+    assert!(ok(&a, &["export", "--out", first.to_str().unwrap()]).contains("exported 66 events"));
+    assert!(ok(&b, &["import", first.to_str().unwrap()]).contains("seq 0..66"));
     ok(&b, &["export", "--out", second.to_str().unwrap()]);
     assert_eq!(
         std::fs::read(&first).unwrap(),

@@ -1,14 +1,15 @@
 //! `engram demo`: a small synthetic session written to the log and read back.
 //!
-//! Three made-up objects, each observed as a point cloud, then tuned by plain random
-//! search against a synthetic noisy black box (a success probability peaked at an
-//! object-specific point, observed as successes out of 15 Bernoulli attempts). It
-//! exercises the whole spine — events, log, memories, verify — before the optimiser and
-//! the simulated cell exist; `engram life` replaces it.
+//! Three made-up objects, each observed as a point cloud, then tuned by the real BO
+//! engine (EQI, Matérn 3/2) against a synthetic noisy black box (a success probability
+//! peaked at an object-specific point, observed as successes out of 15 Bernoulli
+//! attempts). It exercises the spine and the optimiser — events, log, memories, verify —
+//! before the simulated cell exists; `engram life` replaces it.
 
 use std::time::Instant;
 
 use engram_events::*;
+use engram_optimizer::bo::{BoConfig, Optimizer, Outcome};
 use engram_store::Store;
 
 /// SplitMix64: small, seedable, good enough for a demo.
@@ -29,8 +30,8 @@ impl Rng {
 
 const ATTEMPTS: u32 = 15;
 const BUDGET: Budget = Budget {
-    init: 12,
-    infill: 0,
+    init: 8,
+    infill: 8,
     final_evals: 3,
 };
 
@@ -112,7 +113,7 @@ pub fn run(store: &Store, runs: u32, seed: u64) -> anyhow::Result<()> {
         let optimum: Vec<f64> = (0..3).map(|_| 0.2 + 0.6 * rng.unit()).collect();
         for _ in 0..runs {
             let run = store.with_memories(|m| m.episodic().next_run_id())?;
-            store.append(&Event::RunStarted(RunStarted {
+            let started = RunStarted {
                 run,
                 object: object.to_string(),
                 space: space(),
@@ -124,37 +125,32 @@ pub fn run(store: &Store, runs: u32, seed: u64) -> anyhow::Result<()> {
                 direction: Direction::Maximize,
                 parallel: 1,
                 transferred: vec![],
-            }))?;
-            let mut best = (f64::NEG_INFINITY, vec![]);
-            for i in 0..BUDGET.init {
+            };
+            store.append(&Event::RunStarted(started.clone()))?;
+            let mut opt = Optimizer::new(BoConfig::from_run_started(&started)?);
+            while let Some(p) = opt.ask()? {
                 let t = Instant::now();
-                let x: Vec<f64> = (0..3).map(|_| rng.unit()).collect();
-                let s = evaluate(&optimum, &x, &mut rng);
-                if f64::from(s) > best.0 {
-                    best = (f64::from(s), x.clone());
-                }
-                store.append(&trial(run, i, Phase::Init, &x, s, t))?;
+                let s = evaluate(&optimum, &p.unit, &mut rng);
+                store.append(&trial(run, p.iteration, p.phase, &p.unit, s, t))?;
+                opt.tell(
+                    p.iteration,
+                    &Outcome::Score(f64::from(s) * 100.0 / f64::from(ATTEMPTS)),
+                )?;
             }
-            let mut finals = Vec::new();
-            for i in 0..BUDGET.final_evals {
-                let t = Instant::now();
-                let s = evaluate(&optimum, &best.1, &mut rng);
-                finals.push(f64::from(s) * 100.0 / f64::from(ATTEMPTS));
-                store.append(&trial(run, BUDGET.init + i, Phase::Final, &best.1, s, t))?;
-            }
+            let rec = opt.recommendation()?;
             store.append(&Event::RunFinished(RunFinished {
                 run,
                 object: object.to_string(),
-                best_params: space().to_physical(&best.1),
-                best_unit_params: best.1,
-                predicted: None,
-                final_scores: finals,
+                best_params: space().to_physical(&rec.unit),
+                best_unit_params: rec.unit,
+                predicted: rec.predicted,
+                final_scores: opt.final_scores(),
                 termination: Termination::Completed,
             }))?;
         }
     }
     println!(
-        "demo: wrote events {first_seq}..{} to {} (random search on a synthetic black box)\n",
+        "demo: wrote events {first_seq}..{} to {} (Bayesian optimisation of a synthetic black box)\n",
         store.next_seq(),
         store.path().display()
     );

@@ -3,6 +3,7 @@
 pub mod demo;
 pub mod log;
 pub mod memory;
+pub mod optimize;
 
 use std::path::Path;
 

@@ -1,0 +1,273 @@
+//! The configuration of one BO run: built and validated once, then immutable.
+
+use engram_events::{Budget, Direction, InfillKind, KernelKind, RunStarted};
+
+use super::cmaes::CmaesSettings;
+use super::gp::GpSettings;
+
+/// How `ask` chooses the points of a batch while earlier ones are still pending.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BatchStrategy {
+    /// Pretend each pending point returned the model's mean there (kriging believer).
+    KrigingBeliever,
+    /// Pretend each pending point returned the best value so far (constant liar, min).
+    ConstantLiar,
+}
+
+/// A configuration value that cannot work, with the values involved.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The space has no dimension.
+    #[error("the parameter space has no dimension")]
+    NoDimension,
+    /// β outside (0, 1).
+    #[error("EQI beta must be in (0, 1), got {0}")]
+    Beta(f64),
+    /// κ negative or not finite.
+    #[error("confidence-bound kappa must be finite and ≥ 0, got {0}")]
+    Kappa(f64),
+    /// The budget has no evaluation, or too few initial points for a model.
+    #[error("budget {init},{infill},{final_evals}: {why}")]
+    Budget {
+        /// Initial design size.
+        init: u32,
+        /// Infill evaluations.
+        infill: u32,
+        /// Final evaluations.
+        final_evals: u32,
+        /// What is wrong.
+        why: &'static str,
+    },
+    /// More transferred points than initial design.
+    #[error("{given} transferred points do not fit an initial design of {init}")]
+    TooManyTransferred {
+        /// Transferred points given.
+        given: usize,
+        /// Initial design size.
+        init: u32,
+    },
+    /// A transferred point of the wrong dimension or outside the unit cube.
+    #[error("transferred point {index} is not a point of [0, 1]^{dim}")]
+    BadTransferred {
+        /// Its index.
+        index: usize,
+        /// The space's dimension.
+        dim: usize,
+    },
+    /// Parallel proposals = 0.
+    #[error("parallel proposals must be at least 1")]
+    Parallel,
+}
+
+/// Everything that determines a run's proposals. Create with [`BoConfig::builder`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoConfig {
+    pub(crate) dim: usize,
+    pub(crate) budget: Budget,
+    pub(crate) seed: u64,
+    pub(crate) infill: InfillKind,
+    pub(crate) beta: f64,
+    pub(crate) kappa: f64,
+    pub(crate) direction: Direction,
+    pub(crate) parallel: u32,
+    pub(crate) batch: BatchStrategy,
+    pub(crate) transferred: Vec<Vec<f64>>,
+    pub(crate) gp: GpSettings,
+    pub(crate) cmaes: CmaesSettings,
+}
+
+/// Builder of a [`BoConfig`]; defaults are the paper's settings.
+#[must_use]
+#[derive(Debug, Clone)]
+pub struct BoConfigBuilder {
+    config: BoConfig,
+}
+
+impl BoConfig {
+    /// A builder for a `dim`-dimensional run with the paper's defaults: budget
+    /// 18/50/12, EQI with β = 0.7, Matérn 3/2, maximisation, seed 0.
+    pub fn builder(dim: usize) -> BoConfigBuilder {
+        BoConfigBuilder {
+            config: BoConfig {
+                dim,
+                budget: Budget::PAPER,
+                seed: 0,
+                infill: InfillKind::Eqi,
+                beta: 0.7,
+                kappa: 2.0,
+                direction: Direction::Maximize,
+                parallel: 1,
+                batch: BatchStrategy::KrigingBeliever,
+                transferred: Vec::new(),
+                gp: GpSettings::default(),
+                cmaes: CmaesSettings::default(),
+            },
+        }
+    }
+
+    /// The configuration a `RunStarted` event records (engine settings at defaults).
+    pub fn from_run_started(e: &RunStarted) -> Result<BoConfig, ConfigError> {
+        BoConfig::builder(e.space.dim())
+            .budget(e.budget)
+            .seed(e.seed)
+            .infill(e.infill)
+            .beta(e.beta)
+            .kernel(e.kernel)
+            .direction(e.direction)
+            .parallel(e.parallel)
+            .transferred(
+                e.transferred
+                    .iter()
+                    .map(|t| t.unit_params.clone())
+                    .collect(),
+            )
+            .build()
+    }
+
+    /// Dimension of the space.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// Budget split.
+    pub fn budget(&self) -> Budget {
+        self.budget
+    }
+    /// Seed of every random choice.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// Infill criterion.
+    pub fn infill(&self) -> InfillKind {
+        self.infill
+    }
+    /// EQI quantile level.
+    pub fn beta(&self) -> f64 {
+        self.beta
+    }
+    /// Surrogate kernel.
+    pub fn kernel(&self) -> KernelKind {
+        self.gp.kernel
+    }
+    /// Optimisation direction.
+    pub fn direction(&self) -> Direction {
+        self.direction
+    }
+    /// Proposals evaluated at once.
+    pub fn parallel(&self) -> u32 {
+        self.parallel
+    }
+    /// Transferred initial points (unit cube).
+    pub fn transferred(&self) -> &[Vec<f64>] {
+        &self.transferred
+    }
+}
+
+impl BoConfigBuilder {
+    /// Budget split (`init` includes transferred points).
+    pub fn budget(mut self, budget: Budget) -> Self {
+        self.config.budget = budget;
+        self
+    }
+    /// Seed of every random choice (design, likelihood starts, CMA-ES).
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.config.seed = seed;
+        self
+    }
+    /// Infill criterion.
+    pub fn infill(mut self, infill: InfillKind) -> Self {
+        self.config.infill = infill;
+        self
+    }
+    /// EQI quantile level β ∈ (0, 1).
+    pub fn beta(mut self, beta: f64) -> Self {
+        self.config.beta = beta;
+        self
+    }
+    /// Confidence-bound exploration weight κ ≥ 0 (default 2).
+    pub fn kappa(mut self, kappa: f64) -> Self {
+        self.config.kappa = kappa;
+        self
+    }
+    /// Surrogate kernel.
+    pub fn kernel(mut self, kernel: KernelKind) -> Self {
+        self.config.gp.kernel = kernel;
+        self
+    }
+    /// Whether scores are maximised or minimised.
+    pub fn direction(mut self, direction: Direction) -> Self {
+        self.config.direction = direction;
+        self
+    }
+    /// Proposals evaluated at once (≥ 1).
+    pub fn parallel(mut self, parallel: u32) -> Self {
+        self.config.parallel = parallel;
+        self
+    }
+    /// How batch points are chosen while others are pending.
+    pub fn batch(mut self, batch: BatchStrategy) -> Self {
+        self.config.batch = batch;
+        self
+    }
+    /// Points carried over from similar objects; they replace the last LHS points.
+    pub fn transferred(mut self, points: Vec<Vec<f64>>) -> Self {
+        self.config.transferred = points;
+        self
+    }
+    /// Likelihood-maximisation settings (the kernel is set by [`Self::kernel`]).
+    pub fn gp(mut self, gp: GpSettings) -> Self {
+        let kernel = self.config.gp.kernel;
+        self.config.gp = GpSettings { kernel, ..gp };
+        self
+    }
+    /// Infill-maximisation settings.
+    pub fn cmaes(mut self, cmaes: CmaesSettings) -> Self {
+        self.config.cmaes = cmaes;
+        self
+    }
+
+    /// Validates and returns the configuration.
+    pub fn build(self) -> Result<BoConfig, ConfigError> {
+        let c = self.config;
+        if c.dim == 0 {
+            return Err(ConfigError::NoDimension);
+        }
+        if !(c.beta > 0.0 && c.beta < 1.0) {
+            return Err(ConfigError::Beta(c.beta));
+        }
+        if !(c.kappa.is_finite() && c.kappa >= 0.0) {
+            return Err(ConfigError::Kappa(c.kappa));
+        }
+        let Budget {
+            init,
+            infill,
+            final_evals,
+        } = c.budget;
+        let bad = |why| ConfigError::Budget {
+            init,
+            infill,
+            final_evals,
+            why,
+        };
+        if c.budget.total() == 0 {
+            return Err(bad("the budget is empty"));
+        }
+        if infill > 0 && init < 2 {
+            return Err(bad("infill needs an initial design of at least 2 points"));
+        }
+        if c.transferred.len() > init as usize {
+            return Err(ConfigError::TooManyTransferred {
+                given: c.transferred.len(),
+                init,
+            });
+        }
+        for (index, p) in c.transferred.iter().enumerate() {
+            if p.len() != c.dim || p.iter().any(|v| !(0.0..=1.0).contains(v)) {
+                return Err(ConfigError::BadTransferred { index, dim: c.dim });
+            }
+        }
+        if c.parallel == 0 {
+            return Err(ConfigError::Parallel);
+        }
+        Ok(c)
+    }
+}

@@ -1,0 +1,466 @@
+//! Gaussian-process regression, DiceKriging-style: constant trend estimated by GLS,
+//! tensor-product kernel with one length-scale per dimension, homoscedastic nugget, and
+//! (θ, σ², τ²) by maximum of the concentrated likelihood.
+//!
+//! With v = σ² + τ² and α = σ²/v the covariance of the observations is v·M with
+//! M = αR + (1 − α)I. β and v are profiled out, leaving ln L(θ, α) = −½(n ln v̂ + ln|M|),
+//! maximised by multi-start L-BFGS with analytic gradients over a smooth bounded
+//! reparametrisation (ln θ and α are sigmoids of free variables).
+
+use engram_events::KernelKind;
+
+use super::dense;
+use super::kernel::{correlation, dlog_factor};
+use super::lbfgs;
+use super::rng::Rng;
+
+/// Why a model could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpError {
+    /// Fewer observations than the model needs.
+    #[error("a GP needs at least {needed} observations, got {got}")]
+    NotEnoughData {
+        /// Needed.
+        needed: usize,
+        /// Given.
+        got: usize,
+    },
+    /// Points of different dimensions, or as many values as points.
+    #[error("observation {index} has {got} coordinates, expected {expected}")]
+    DimensionMismatch {
+        /// The offending observation.
+        index: usize,
+        /// Expected dimension.
+        expected: usize,
+        /// Its dimension.
+        got: usize,
+    },
+    /// A coordinate or value is NaN or infinite.
+    #[error("observation {0} is not finite")]
+    NotFinite(usize),
+    /// No hyper-parameters gave a positive-definite covariance.
+    #[error("the covariance matrix is singular even with jitter")]
+    Singular,
+}
+
+/// How hyper-parameters are estimated. Inputs are assumed to lie in the unit cube.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GpSettings {
+    /// The kernel.
+    pub kernel: KernelKind,
+    /// Smallest length-scale.
+    pub theta_min: f64,
+    /// Largest length-scale (DiceKriging: twice the range of the inputs, 2 on [0, 1]).
+    pub theta_max: f64,
+    /// Range of α = σ²/(σ² + τ²); `alpha_max` = 1 − 1e-9 means "almost no noise allowed".
+    pub alpha_min: f64,
+    /// See `alpha_min`.
+    pub alpha_max: f64,
+    /// Candidate starting points screened by their likelihood.
+    pub screened: usize,
+    /// L-BFGS runs, from the best screened candidates.
+    pub starts: usize,
+    /// L-BFGS iterations per start.
+    pub iters_max: usize,
+}
+
+impl Default for GpSettings {
+    fn default() -> Self {
+        GpSettings {
+            kernel: KernelKind::Matern32,
+            theta_min: 0.01,
+            theta_max: 2.0,
+            alpha_min: 0.01,
+            alpha_max: 1.0 - 1e-6,
+            screened: 12,
+            starts: 2,
+            iters_max: 60,
+        }
+    }
+}
+
+/// Kernel hyper-parameters: length-scales and the signal share of the variance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hyper {
+    /// One length-scale per dimension.
+    pub theta: Vec<f64>,
+    /// σ² / (σ² + τ²).
+    pub alpha: f64,
+}
+
+/// A posterior prediction at one point, in the units of the observations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    /// Posterior mean.
+    pub mean: f64,
+    /// Posterior sd of the latent function (observation noise not included).
+    pub sd: f64,
+}
+
+/// A fitted Gaussian process.
+#[derive(Debug, Clone)]
+pub struct Gp {
+    kernel: KernelKind,
+    d: usize,
+    n: usize,
+    x: Vec<f64>,
+    hyper: Hyper,
+    y_mean: f64,
+    y_sd: f64,
+    mu: f64,
+    v: f64,
+    /// Lower Cholesky factor of M, row-major.
+    l: Vec<f64>,
+    w: Vec<f64>,
+    linv_one: Vec<f64>,
+    one_minv_one: f64,
+    log_likelihood: f64,
+}
+
+/// Per-pair absolute coordinate differences, pair-major (i < j).
+struct Pairs {
+    n: usize,
+    d: usize,
+    h: Vec<f64>,
+}
+
+impl Pairs {
+    fn new(x: &[f64], n: usize, d: usize) -> Pairs {
+        let mut h = Vec::with_capacity(n * (n - 1) / 2 * d);
+        for i in 0..n {
+            for j in (i + 1)..n {
+                for k in 0..d {
+                    h.push((x[i * d + k] - x[j * d + k]).abs());
+                }
+            }
+        }
+        Pairs { n, d, h }
+    }
+
+    fn pair(&self, p: usize) -> &[f64] {
+        &self.h[p * self.d..(p + 1) * self.d]
+    }
+}
+
+/// The matrices of one likelihood evaluation.
+struct Factored {
+    /// Lower Cholesky factor of M, row-major.
+    l: Vec<f64>,
+    r: Vec<f64>,
+    mu: f64,
+    v: f64,
+    w: Vec<f64>,
+    one_minv_one: f64,
+    log_likelihood: f64,
+}
+
+fn factor(pairs: &Pairs, y: &[f64], kernel: KernelKind, hyper: &Hyper) -> Option<Factored> {
+    let n = pairs.n;
+    let r: Vec<f64> = (0..n * (n - 1) / 2)
+        .map(|p| correlation(kernel, pairs.pair(p), &hyper.theta))
+        .collect();
+    let mut m = vec![0.0; n * n];
+    let mut l = Vec::new();
+    for jitter in [0.0, 1e-10, 1e-8, 1e-6, 1e-4] {
+        let mut p = 0;
+        for i in 0..n {
+            m[i * n + i] = 1.0 + jitter;
+            for j in (i + 1)..n {
+                m[j * n + i] = hyper.alpha * r[p];
+                p += 1;
+            }
+        }
+        if dense::cholesky_in_place(&mut m, n) {
+            l = std::mem::take(&mut m);
+            break;
+        }
+        m.iter_mut().for_each(|v| *v = 0.0);
+    }
+    if l.is_empty() {
+        return None;
+    }
+    let mut minv_one = vec![1.0; n];
+    dense::forward_solve(&l, n, &mut minv_one);
+    dense::backward_solve(&l, n, &mut minv_one);
+    let one_minv_one: f64 = minv_one.iter().sum();
+    let mu = dense::dot(&minv_one, y) / one_minv_one;
+    let z: Vec<f64> = y.iter().map(|v| v - mu).collect();
+    let mut w = z.clone();
+    dense::forward_solve(&l, n, &mut w);
+    dense::backward_solve(&l, n, &mut w);
+    let v = dense::dot(&z, &w) / n as f64;
+    if !(v > 0.0 && v.is_finite()) {
+        return None;
+    }
+    let log_det: f64 = 2.0 * (0..n).map(|i| l[i * n + i].ln()).sum::<f64>();
+    let log_likelihood =
+        -0.5 * (n as f64 * v.ln() + log_det + n as f64 * (1.0 + (2.0 * std::f64::consts::PI).ln()));
+    Some(Factored {
+        l,
+        r,
+        mu,
+        v,
+        w,
+        one_minv_one,
+        log_likelihood,
+    })
+}
+
+/// The concentrated log-likelihood and its gradient with respect to (θ, α).
+fn likelihood_and_gradient(
+    pairs: &Pairs,
+    y: &[f64],
+    kernel: KernelKind,
+    hyper: &Hyper,
+) -> Option<(f64, Vec<f64>, f64)> {
+    let f = factor(pairs, y, kernel, hyper)?;
+    let n = pairs.n;
+    let minv = dense::inverse_from_cholesky(&f.l, n);
+    let mut g_theta = vec![0.0; pairs.d];
+    let mut g_alpha = 0.0;
+    let mut p = 0;
+    for i in 0..n {
+        for j in (i + 1)..n {
+            let q = f.w[i] * f.w[j] / f.v - minv[i * n + j];
+            let qr = q * f.r[p];
+            g_alpha += qr;
+            let h = pairs.pair(p);
+            for ((g, hk), tk) in g_theta.iter_mut().zip(h).zip(&hyper.theta) {
+                *g += qr * dlog_factor(kernel, *hk, *tk);
+            }
+            p += 1;
+        }
+    }
+    for (g, t) in g_theta.iter_mut().zip(&hyper.theta) {
+        *g *= hyper.alpha / t;
+    }
+    Some((f.log_likelihood, g_theta, g_alpha))
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+fn check(x: &[Vec<f64>], y: &[f64]) -> Result<usize, GpError> {
+    if x.len() < 2 || y.len() != x.len() {
+        return Err(GpError::NotEnoughData {
+            needed: 2,
+            got: x.len().min(y.len()),
+        });
+    }
+    let d = x[0].len();
+    for (index, (xi, yi)) in x.iter().zip(y).enumerate() {
+        if xi.len() != d {
+            return Err(GpError::DimensionMismatch {
+                index,
+                expected: d,
+                got: xi.len(),
+            });
+        }
+        if !yi.is_finite() || xi.iter().any(|v| !v.is_finite()) {
+            return Err(GpError::NotFinite(index));
+        }
+    }
+    Ok(d)
+}
+
+fn standardise(y: &[f64]) -> (Vec<f64>, f64, f64) {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    let sd = if var > 0.0 { var.sqrt() } else { 1.0 };
+    (y.iter().map(|v| (v - mean) / sd).collect(), mean, sd)
+}
+
+/// The concentrated log-likelihood of (θ, α) for data `x`, `y` (values standardised
+/// first, as in [`Gp::fit`]), with its gradient `(∂/∂θ, ∂/∂α)`. `None` if singular.
+pub fn profile_log_likelihood(
+    x: &[Vec<f64>],
+    y: &[f64],
+    kernel: KernelKind,
+    hyper: &Hyper,
+) -> Option<(f64, Vec<f64>, f64)> {
+    let d = check(x, y).ok()?;
+    let flat: Vec<f64> = x.iter().flatten().copied().collect();
+    let pairs = Pairs::new(&flat, x.len(), d);
+    let (ys, _, _) = standardise(y);
+    likelihood_and_gradient(&pairs, &ys, kernel, hyper)
+}
+
+impl Gp {
+    /// Fits the hyper-parameters by maximum likelihood and conditions on the data.
+    pub fn fit(
+        x: &[Vec<f64>],
+        y: &[f64],
+        settings: &GpSettings,
+        rng: &mut Rng,
+    ) -> Result<Gp, GpError> {
+        let d = check(x, y)?;
+        let n = x.len();
+        let flat: Vec<f64> = x.iter().flatten().copied().collect();
+        let pairs = Pairs::new(&flat, n, d);
+        let (ys, _, _) = standardise(y);
+        let (lt_lo, lt_hi) = (settings.theta_min.ln(), settings.theta_max.ln());
+        let (a_lo, a_hi) = (settings.alpha_min, settings.alpha_max);
+        let decode = |eta: &[f64]| Hyper {
+            theta: eta[..d]
+                .iter()
+                .map(|e| (lt_lo + (lt_hi - lt_lo) * sigmoid(*e)).exp())
+                .collect(),
+            alpha: a_lo + (a_hi - a_lo) * sigmoid(eta[d]),
+        };
+        let objective = |eta: &[f64]| {
+            let hyper = decode(eta);
+            let (ll, g_theta, g_alpha) =
+                likelihood_and_gradient(&pairs, &ys, settings.kernel, &hyper)?;
+            let mut grad = Vec::with_capacity(d + 1);
+            for k in 0..d {
+                let s = sigmoid(eta[k]);
+                grad.push(-g_theta[k] * hyper.theta[k] * (lt_hi - lt_lo) * s * (1.0 - s));
+            }
+            let s = sigmoid(eta[d]);
+            grad.push(-g_alpha * (a_hi - a_lo) * s * (1.0 - s));
+            Some((-ll, grad))
+        };
+        // Screen candidate starts by the likelihood alone (no gradient, no inverse), then
+        // run L-BFGS from the best few. The first candidate has long length-scales
+        // (θ ≈ 0.5 on [0.01, 2]) and α = 0.75, which suits noisy high-dimensional data.
+        let mut candidates: Vec<Vec<f64>> = Vec::with_capacity(settings.screened.max(1));
+        let mut first = vec![1.1; d + 1];
+        first[d] = 1.1;
+        candidates.push(first);
+        while candidates.len() < settings.screened.max(settings.starts).max(1) {
+            candidates.push((0..=d).map(|_| 6.0 * rng.uniform() - 3.0).collect());
+        }
+        let mut screened: Vec<(f64, Vec<f64>)> = candidates
+            .into_iter()
+            .map(|eta| {
+                let f = factor(&pairs, &ys, settings.kernel, &decode(&eta))
+                    .map_or(f64::INFINITY, |f| -f.log_likelihood);
+                (f, eta)
+            })
+            .collect();
+        screened.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best: Option<lbfgs::Minimum> = None;
+        for (_, eta0) in screened.iter().take(settings.starts.max(1)) {
+            if let Some(m) = lbfgs::minimize(objective, eta0, settings.iters_max, 1e-5, 1e-8) {
+                if best.as_ref().is_none_or(|b| m.f < b.f) {
+                    best = Some(m);
+                }
+            }
+        }
+        let best = best.ok_or(GpError::Singular)?;
+        Gp::with_hyper(x, y, settings.kernel, decode(&best.x))
+    }
+
+    /// Conditions on the data with given hyper-parameters (no likelihood maximisation).
+    pub fn with_hyper(
+        x: &[Vec<f64>],
+        y: &[f64],
+        kernel: KernelKind,
+        hyper: Hyper,
+    ) -> Result<Gp, GpError> {
+        let d = check(x, y)?;
+        if hyper.theta.len() != d {
+            return Err(GpError::DimensionMismatch {
+                index: 0,
+                expected: d,
+                got: hyper.theta.len(),
+            });
+        }
+        let n = x.len();
+        let flat: Vec<f64> = x.iter().flatten().copied().collect();
+        let pairs = Pairs::new(&flat, n, d);
+        let (ys, y_mean, y_sd) = standardise(y);
+        let f = factor(&pairs, &ys, kernel, &hyper).ok_or(GpError::Singular)?;
+        let l = f.l;
+        let mut linv_one = vec![1.0; n];
+        dense::forward_solve(&l, n, &mut linv_one);
+        Ok(Gp {
+            kernel,
+            d,
+            n,
+            x: flat,
+            hyper,
+            y_mean,
+            y_sd,
+            mu: f.mu,
+            v: f.v,
+            l,
+            w: f.w,
+            linv_one,
+            one_minv_one: f.one_minv_one,
+            log_likelihood: f.log_likelihood,
+        })
+    }
+
+    /// The fitted hyper-parameters.
+    pub fn hyper(&self) -> &Hyper {
+        &self.hyper
+    }
+
+    /// The maximised concentrated log-likelihood.
+    pub fn log_likelihood(&self) -> f64 {
+        self.log_likelihood
+    }
+
+    /// Noise sd τ of one observation, in the units of the observations.
+    pub fn noise_sd(&self) -> f64 {
+        (self.v * (1.0 - self.hyper.alpha)).max(0.0).sqrt() * self.y_sd
+    }
+
+    /// Signal sd σ, in the units of the observations.
+    pub fn signal_sd(&self) -> f64 {
+        (self.v * self.hyper.alpha).sqrt() * self.y_sd
+    }
+
+    /// Number of observations.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether the model has no observations (never true for a fitted model).
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Posterior at one point.
+    pub fn predict(&self, x: &[f64]) -> Prediction {
+        let mut buf = vec![0.0; self.n];
+        self.predict_with(x, &mut buf)
+    }
+
+    /// Posterior at many points.
+    pub fn predict_many(&self, xs: &[Vec<f64>]) -> Vec<Prediction> {
+        let mut buf = vec![0.0; self.n];
+        xs.iter().map(|x| self.predict_with(x, &mut buf)).collect()
+    }
+
+    fn predict_with(&self, x: &[f64], a: &mut [f64]) -> Prediction {
+        let (n, d) = (self.n, self.d);
+        let mut h = [0.0f64; 64];
+        let h = &mut h[..d.min(64)];
+        let mut mean = 0.0;
+        for ((xi, wi), ai) in self.x.chunks_exact(d).zip(&self.w).zip(a.iter_mut()) {
+            for ((hk, xk), xik) in h.iter_mut().zip(x).zip(xi) {
+                *hk = (xk - xik).abs();
+            }
+            let r = correlation(self.kernel, h, &self.hyper.theta);
+            mean += r * wi;
+            *ai = self.hyper.alpha * r;
+        }
+        let mean = self.mu + self.hyper.alpha * mean;
+        dense::forward_solve(&self.l, n, a);
+        let aa: f64 = a.iter().map(|v| v * v).sum();
+        let trend: f64 = 1.0
+            - a.iter()
+                .zip(&self.linv_one)
+                .map(|(p, q)| p * q)
+                .sum::<f64>();
+        let var = self.v * (self.hyper.alpha - aa + trend * trend / self.one_minv_one);
+        Prediction {
+            mean: self.y_mean + self.y_sd * mean,
+            sd: self.y_sd * var.max(0.0).sqrt(),
+        }
+    }
+}
