@@ -81,12 +81,93 @@ enum Command {
     },
     /// Tune any black box: one Bayesian-optimisation run, every trial in the log.
     Optimize(OptimizeCli),
+    /// The simulated bin-picking cell.
+    #[command(subcommand)]
+    Sim(SimCommand),
     /// Write a small synthetic session into the log and read its memories back.
     Demo {
         /// Runs per object.
         #[arg(long, default_value_t = 2)]
         runs: u32,
         /// Seed of the whole session.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+/// Which part a `sim` command uses.
+#[derive(Debug, clap::Args)]
+struct PartArgs {
+    /// A part of the built-in catalogue (see `engram sim parts`).
+    #[arg(long, value_name = "NAME", required_unless_present = "mesh")]
+    part: Option<String>,
+    /// Your own part, as an OBJ or STL mesh (decomposed by V-HACD).
+    #[arg(long, value_name = "FILE")]
+    mesh: Option<PathBuf>,
+    /// Scale from the mesh file's units to metres (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0)]
+    scale: f32,
+}
+
+#[derive(Debug, Subcommand)]
+enum SimCommand {
+    /// List the built-in parts.
+    Parts {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the grasp pipeline's 9 parameters (`--toml`: as a space file for `optimize`).
+    Params {
+        /// Print a space file.
+        #[arg(long)]
+        toml: bool,
+    },
+    /// Score one parameter set: K grasp attempts on a fresh heap.
+    Eval {
+        #[command(flatten)]
+        part: PartArgs,
+        /// v1,…,v9 in physical units (or in [0, 1] with --unit).
+        #[arg(long, value_name = "V1,…,V9", allow_hyphen_values = true)]
+        params: String,
+        /// The values are in [0, 1].
+        #[arg(long)]
+        unit: bool,
+        /// Grasp attempts.
+        #[arg(long, default_value_t = 15)]
+        attempts: usize,
+        /// Seed of the heap and the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Draw the heap and the depth image with the chosen grasp to a PNG.
+    Render {
+        #[command(flatten)]
+        part: PartArgs,
+        /// Output file.
+        #[arg(long, value_name = "FILE.png")]
+        out: PathBuf,
+        /// Parameters (physical) of the grasp to draw; default: the middle of every range.
+        #[arg(long, value_name = "V1,…,V9", allow_hyphen_values = true)]
+        params: Option<String>,
+        /// The values are in [0, 1].
+        #[arg(long)]
+        unit: bool,
+        /// Seed of the heap.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Serve the cell as a black box on stdin/stdout (JSON lines) for `engram optimize`.
+    Evaluator {
+        #[command(flatten)]
+        part: PartArgs,
+        /// Grasp attempts per evaluation.
+        #[arg(long, default_value_t = 15)]
+        attempts: usize,
+        /// Base seed; trial N gets its own heap.
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -249,6 +330,49 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 trial_timeout_s: o.trial_timeout,
             };
             cmd::optimize::run(&cmd::open(&data)?, &args)
+        }
+        Command::Sim(sim) => {
+            let choice = |p: PartArgs| cmd::sim::PartChoice {
+                name: p.part,
+                mesh: p.mesh,
+                scale: p.scale,
+            };
+            match sim {
+                SimCommand::Parts { json } => cmd::sim::list_parts(json),
+                SimCommand::Params { toml } => cmd::sim::list_params(toml),
+                SimCommand::Eval {
+                    part,
+                    params,
+                    unit,
+                    attempts,
+                    seed,
+                    json,
+                } => {
+                    let params = cmd::sim::parse_params(&params, unit)?;
+                    cmd::sim::eval(&choice(part), &params, attempts, seed, json)?;
+                }
+                SimCommand::Render {
+                    part,
+                    out,
+                    params,
+                    unit,
+                    seed,
+                } => {
+                    let params = match params {
+                        Some(p) => cmd::sim::parse_params(&p, unit)?,
+                        None => engram_sim::pipeline::GraspParams::from_unit(&[0.5; 9])?,
+                    };
+                    cmd::sim::render(&choice(part), &params, seed, &out)?;
+                }
+                SimCommand::Evaluator {
+                    part,
+                    attempts,
+                    seed,
+                } => {
+                    cmd::sim::evaluator(&choice(part), attempts, seed)?;
+                }
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Demo { runs, seed } => {
             cmd::demo::run(&cmd::open(&data)?, runs, seed)?;

@@ -4,6 +4,7 @@ pub mod demo;
 pub mod log;
 pub mod memory;
 pub mod optimize;
+pub mod sim;
 
 use std::path::Path;
 

@@ -11,7 +11,8 @@ pub mod lbfgs;
 pub mod lhs;
 pub mod normal;
 pub mod optimizer;
-pub mod rng;
 
 pub use config::{BatchStrategy, BoConfig, BoConfigBuilder, ConfigError};
+/// The seedable generator (re-exported from `engram-rng`).
+pub use engram_rng as rng;
 pub use optimizer::{BoError, Observation, Optimizer, Outcome, Proposal, Recommendation};

@@ -1,5 +1,16 @@
-//! A small seedable generator (xoshiro256++), so every random choice of a run is a pure
-//! function of the run's seed and the iteration.
+//! The seedable generator every random choice in Engram goes through (xoshiro256++
+//! seeded by SplitMix64). One seed reproduces a whole BO run, a simulated heap, a training
+//! set; [`Rng::derive`] gives independent streams of one seed (e.g. one per iteration).
+//!
+//! ```
+//! use engram_rng::Rng;
+//! let mut a = Rng::derive(42, 7);
+//! let mut b = Rng::derive(42, 7);
+//! assert_eq!(a.next_u64(), b.next_u64());
+//! let u = a.uniform();
+//! assert!((0.0..1.0).contains(&u));
+//! ```
+#![deny(missing_docs)]
 
 /// xoshiro256++ seeded through SplitMix64.
 #[derive(Debug, Clone)]
