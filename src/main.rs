@@ -84,6 +84,9 @@ enum Command {
     /// The simulated bin-picking cell.
     #[command(subcommand)]
     Sim(SimCommand),
+    /// Visual similarity: PointNet embeddings, nearest known part.
+    #[command(subcommand)]
+    Similarity(SimilarityCommand),
     /// Write a small synthetic session into the log and read its memories back.
     Demo {
         /// Runs per object.
@@ -170,6 +173,109 @@ enum SimCommand {
         /// Base seed; trial N gets its own heap.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+}
+
+/// How clouds are compared.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum MethodArg {
+    /// PointNet global features, L2.
+    Pointnet,
+    /// Chamfer distance.
+    Chamfer,
+    /// D2 shape distribution, L1.
+    D2,
+}
+
+#[derive(Debug, clap::Args)]
+struct CompareArgs {
+    /// Comparison method.
+    #[arg(long, value_enum, default_value_t = MethodArg::Pointnet)]
+    method: MethodArg,
+    /// PointNet weights (default: the model shipped in models/).
+    #[arg(long, value_name = "FILE.safetensors")]
+    model: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+enum SimilarityCommand {
+    /// Pre-train PointNet on the procedural dataset plus the catalogue parts.
+    Train {
+        /// Output weights (a .json with the run's facts is written beside it).
+        #[arg(long, default_value = "models/pointnet.safetensors")]
+        out: PathBuf,
+        /// Wall-clock limit in minutes.
+        #[arg(long, default_value_t = 15.0)]
+        minutes: f64,
+        /// Step limit.
+        #[arg(long, default_value_t = 100_000)]
+        steps: usize,
+        /// Points per training cloud.
+        #[arg(long, default_value_t = 256)]
+        points: usize,
+        /// Clouds per step.
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        /// Seed of the data.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Share of training clouds shown as partial top-down camera views.
+        #[arg(long, default_value_t = 0.5)]
+        partial: f64,
+    },
+    /// Re-train the head on the catalogue parts with the early layers frozen.
+    Finetune {
+        /// Pre-trained weights.
+        #[arg(long, value_name = "FILE.safetensors")]
+        model: Option<PathBuf>,
+        /// Output weights.
+        #[arg(long, default_value = "models/pointnet-finetuned.safetensors")]
+        out: PathBuf,
+        /// Wall-clock limit in minutes.
+        #[arg(long, default_value_t = 3.0)]
+        minutes: f64,
+        /// Step limit.
+        #[arg(long, default_value_t = 100_000)]
+        steps: usize,
+        /// Seed of the data.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Register a part seen as a point cloud (PLY, XYZ, CSV): an event in the log.
+    Add {
+        /// Its name.
+        #[arg(long)]
+        name: String,
+        /// The cloud file.
+        #[arg(long, value_name = "FILE")]
+        cloud: PathBuf,
+        #[command(flatten)]
+        compare: CompareArgs,
+    },
+    /// The known parts nearest to a part or a cloud.
+    Query {
+        /// A known part.
+        #[arg(long, conflicts_with = "cloud", required_unless_present = "cloud")]
+        part: Option<String>,
+        /// A cloud file.
+        #[arg(long, value_name = "FILE")]
+        cloud: Option<PathBuf>,
+        /// How many to list.
+        #[arg(long, default_value_t = 5)]
+        top: usize,
+        #[command(flatten)]
+        compare: CompareArgs,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The distance table over all known parts.
+    Matrix {
+        #[command(flatten)]
+        compare: CompareArgs,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -370,6 +476,87 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     seed,
                 } => {
                     cmd::sim::evaluator(&choice(part), attempts, seed)?;
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Similarity(command) => {
+            use cmd::similarity::{Comparer, Method};
+            let comparer = |c: &CompareArgs| {
+                let method = match c.method {
+                    MethodArg::Pointnet => Method::PointNet,
+                    MethodArg::Chamfer => Method::Chamfer,
+                    MethodArg::D2 => Method::D2,
+                };
+                let model = c
+                    .model
+                    .clone()
+                    .unwrap_or_else(cmd::similarity::default_model);
+                Comparer::new(method, &model)
+            };
+            match command {
+                SimilarityCommand::Train {
+                    out,
+                    minutes,
+                    steps,
+                    points,
+                    batch,
+                    seed,
+                    partial,
+                } => {
+                    let line = std::env::args().collect::<Vec<_>>().join(" ");
+                    let args = cmd::similarity::TrainArgs {
+                        out,
+                        minutes,
+                        steps,
+                        points,
+                        batch,
+                        seed,
+                        partial,
+                    };
+                    cmd::similarity::train(&args, &line)?;
+                }
+                SimilarityCommand::Finetune {
+                    model,
+                    out,
+                    minutes,
+                    steps,
+                    seed,
+                } => {
+                    let model = model.unwrap_or_else(cmd::similarity::default_model);
+                    cmd::similarity::finetune(&model, &out, minutes, steps, seed)?;
+                }
+                SimilarityCommand::Add {
+                    name,
+                    cloud,
+                    compare,
+                } => {
+                    let comparer = comparer(&compare)?;
+                    cmd::similarity::add(&cmd::open(&data)?, &name, &cloud, &comparer)?;
+                }
+                SimilarityCommand::Query {
+                    part,
+                    cloud,
+                    top,
+                    compare,
+                    json,
+                } => {
+                    let comparer = comparer(&compare)?;
+                    let store = cmd::open(&data)?;
+                    let raw = match (&part, &cloud) {
+                        (_, Some(file)) => engram_similarity::cloud::read(file)?,
+                        (Some(name), None) => cmd::similarity::known_clouds(&store)?
+                            .into_iter()
+                            .find(|(n, _)| n == name)
+                            .map(|(_, c)| c)
+                            .ok_or_else(|| anyhow::anyhow!("no known part named {name:?}"))?,
+                        (None, None) => anyhow::bail!("give --part NAME or --cloud FILE"),
+                    };
+                    cmd::similarity::query(&store, part.as_deref(), &raw, &comparer, top, json)?;
+                }
+                SimilarityCommand::Matrix { compare, json } => {
+                    let comparer = comparer(&compare)?;
+                    cmd::similarity::matrix(&cmd::open(&data)?, &comparer, json)?;
                 }
             }
             Ok(ExitCode::SUCCESS)

@@ -5,6 +5,7 @@ pub mod log;
 pub mod memory;
 pub mod optimize;
 pub mod sim;
+pub mod similarity;
 
 use std::path::Path;
 

@@ -1,0 +1,379 @@
+//! `engram similarity …`: train PointNet, register parts, find the nearest known part.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use engram_events::{cloud_digest, EmbeddingComputed, Event, ObjectObserved, ObjectSource};
+use engram_rng::Rng;
+use engram_similarity::baseline;
+use engram_similarity::cloud;
+use engram_similarity::fused::FastEmbedder;
+use engram_similarity::train::{self, ClassSampler, TrainConfig};
+use engram_store::Store;
+use serde_json::json;
+
+use crate::table::Table;
+
+/// Points every compared cloud is resampled to.
+pub const CLOUD_POINTS: usize = 1024;
+
+/// The model shipped with the repository.
+pub fn default_model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("models/pointnet.safetensors")
+}
+
+/// The classes for training: the procedural families plus every catalogue part.
+fn training_classes() -> Vec<(String, ClassSampler)> {
+    let mut classes = train::procedural_classes();
+    for part in engram_sim::parts::catalogue() {
+        let mesh = part.mesh.clone();
+        let sampler: ClassSampler = Box::new(move |n, rng| mesh.sample_surface(n, rng));
+        classes.push((format!("part:{}", part.name), sampler));
+    }
+    classes
+}
+
+/// Training settings from the command line.
+pub struct TrainArgs {
+    /// Output weights file.
+    pub out: PathBuf,
+    /// Wall-clock limit, minutes.
+    pub minutes: f64,
+    /// Step limit.
+    pub steps: usize,
+    /// Points per cloud.
+    pub points: usize,
+    /// Clouds per step.
+    pub batch: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Share of partial (camera-like) training views.
+    pub partial: f64,
+}
+
+/// `engram similarity train`: pre-trains on the procedural dataset and the catalogue.
+pub fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
+    let classes = training_classes();
+    let cfg = TrainConfig {
+        points: args.points,
+        batch: args.batch,
+        steps: args.steps,
+        seconds_max: args.minutes * 60.0,
+        seed: args.seed,
+        partial_fraction: args.partial,
+        ..TrainConfig::default()
+    };
+    eprintln!(
+        "pre-training PointNet on {} classes ({} points, batch {})",
+        classes.len(),
+        cfg.points,
+        cfg.batch
+    );
+    let started = Instant::now();
+    let (varmap, _model, report) = train::pretrain(&classes, &cfg, &mut |step, loss| {
+        if step % 10 == 0 {
+            eprintln!(
+                "step {step:5}  loss {loss:.3}  ({:.0} s)",
+                started.elapsed().as_secs_f64()
+            );
+        }
+    })?;
+    if let Some(dir) = args.out.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    train::save(&varmap, &args.out)?;
+    let names: Vec<&str> = classes.iter().map(|(n, _)| n.as_str()).collect();
+    let meta = json!({
+        "command": command_line,
+        "seed": args.seed,
+        "partial_fraction": args.partial,
+        "classes": names,
+        "points": cfg.points,
+        "batch": cfg.batch,
+        "steps": report.steps,
+        "seconds": report.seconds,
+        "clouds_per_s": report.clouds_per_s,
+        "loss_first": report.loss_first,
+        "loss_last": report.loss_last,
+        "train_accuracy_last_10pct": report.train_accuracy,
+    });
+    let meta_path = args.out.with_extension("json");
+    std::fs::write(&meta_path, serde_json::to_string_pretty(&meta)? + "\n")
+        .with_context(|| format!("writing {}", meta_path.display()))?;
+    println!(
+        "trained {} steps in {:.0} s ({:.1} clouds/s); loss {:.3} → {:.3}; train accuracy {:.1} %; wrote {} and {}",
+        report.steps,
+        report.seconds,
+        report.clouds_per_s,
+        report.loss_first,
+        report.loss_last,
+        100.0 * report.train_accuracy,
+        args.out.display(),
+        meta_path.display()
+    );
+    Ok(())
+}
+
+/// `engram similarity finetune`: a new head on the catalogue parts, early layers frozen.
+pub fn finetune(
+    model: &Path,
+    out: &Path,
+    minutes: f64,
+    steps: usize,
+    seed: u64,
+) -> anyhow::Result<()> {
+    let classes: Vec<(String, ClassSampler)> = training_classes()
+        .into_iter()
+        .filter(|(n, _)| n.starts_with("part:"))
+        .collect();
+    let cfg = TrainConfig {
+        points: 256,
+        batch: 16,
+        steps,
+        seconds_max: minutes * 60.0,
+        seed,
+        ..TrainConfig::default()
+    };
+    let (varmap, _, report) = train::finetune(model, &classes, &cfg, &mut |step, loss| {
+        if step % 10 == 0 {
+            eprintln!("step {step:5}  loss {loss:.3}");
+        }
+    })?;
+    train::save(&varmap, out)?;
+    println!(
+        "fine-tuned the head on {} parts: {} steps, loss {:.3} → {:.3}, train accuracy {:.1} %; wrote {}",
+        classes.len(),
+        report.steps,
+        report.loss_first,
+        report.loss_last,
+        100.0 * report.train_accuracy,
+        out.display()
+    );
+    Ok(())
+}
+
+/// How clouds are compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// L2 distance between PointNet global features.
+    PointNet,
+    /// Chamfer distance between normalised clouds.
+    Chamfer,
+    /// L1 distance between D2 shape distributions.
+    D2,
+}
+
+/// A ready comparison: the model (for PointNet) and how to describe clouds.
+pub struct Comparer {
+    method: Method,
+    embedder: Option<FastEmbedder>,
+    model_id: String,
+}
+
+/// What a cloud is compared by.
+#[derive(Clone)]
+pub enum Descriptor {
+    /// An embedding or histogram.
+    Vector(Vec<f32>),
+    /// The normalised cloud itself.
+    Cloud(Vec<[f32; 3]>),
+}
+
+impl Comparer {
+    /// Loads the model when the method needs it.
+    pub fn new(method: Method, model: &Path) -> anyhow::Result<Comparer> {
+        let (embedder, model_id) = match method {
+            Method::PointNet => {
+                let m = train::load(model)
+                    .with_context(|| format!("loading PointNet weights {}", model.display()))?;
+                let bytes = std::fs::read(model)?;
+                let id = format!("pointnet-{:08x}", crc32_of(&bytes));
+                (Some(FastEmbedder::new(&m)?), id)
+            }
+            Method::Chamfer => (None, "chamfer".into()),
+            Method::D2 => (None, "d2".into()),
+        };
+        Ok(Comparer {
+            method,
+            embedder,
+            model_id,
+        })
+    }
+
+    /// Identifier of the model (for `EmbeddingComputed` events).
+    pub fn model_id(&self) -> &str {
+        &self.model_id
+    }
+
+    /// Describes a raw cloud (validated, resampled, normalised).
+    pub fn describe(&self, raw: &[[f32; 3]]) -> anyhow::Result<Descriptor> {
+        let c = cloud::prepare(raw, CLOUD_POINTS, 0)?;
+        Ok(match (self.method, &self.embedder) {
+            (Method::PointNet, Some(e)) => Descriptor::Vector(e.embed(&c)),
+            (Method::D2, _) => Descriptor::Vector(baseline::d2_histogram(&c, 0)),
+            _ => Descriptor::Cloud(c),
+        })
+    }
+
+    /// Distance between two descriptors of this comparer.
+    pub fn distance(&self, a: &Descriptor, b: &Descriptor) -> f32 {
+        match (self.method, a, b) {
+            (Method::D2, Descriptor::Vector(x), Descriptor::Vector(y)) => baseline::l1(x, y),
+            (_, Descriptor::Vector(x), Descriptor::Vector(y)) => baseline::l2(x, y),
+            (_, Descriptor::Cloud(x), Descriptor::Cloud(y)) => baseline::chamfer(x, y),
+            _ => f32::INFINITY,
+        }
+    }
+}
+
+fn crc32_of(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 == 1 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+/// The canonical cloud of a catalogue part (seeded by its name).
+pub fn part_cloud(part: &engram_sim::parts::Part) -> Vec<[f32; 3]> {
+    let seed = part
+        .name
+        .bytes()
+        .fold(0u64, |h, b| h.wrapping_mul(31).wrapping_add(u64::from(b)));
+    part.mesh
+        .sample_surface(4 * CLOUD_POINTS, &mut Rng::derive(seed, 1))
+}
+
+/// Every known part: the catalogue plus every object in the semantic memory with a cloud.
+pub fn known_clouds(store: &Store) -> anyhow::Result<Vec<(String, Vec<[f32; 3]>)>> {
+    let mut known: Vec<(String, Vec<[f32; 3]>)> = engram_sim::parts::catalogue()
+        .iter()
+        .map(|p| (p.name.clone(), part_cloud(p)))
+        .collect();
+    let semantic = store.with_memories(|m| m.semantic().clone())?;
+    for (name, entry) in semantic.objects() {
+        if entry.cloud.len() >= cloud::CLOUD_POINTS_MIN && !known.iter().any(|(n, _)| n == name) {
+            known.push((name.clone(), entry.cloud.clone()));
+        }
+    }
+    Ok(known)
+}
+
+/// `engram similarity add`: records the object and its embedding in the log.
+pub fn add(store: &Store, name: &str, file: &Path, comparer: &Comparer) -> anyhow::Result<()> {
+    let raw = cloud::read(file)?;
+    let prepared = cloud::prepare(&raw, CLOUD_POINTS, 0)?;
+    let mut events = vec![Event::ObjectObserved(ObjectObserved {
+        object: name.to_string(),
+        source: ObjectSource::File {
+            path: file.display().to_string(),
+        },
+        cloud_digest: cloud_digest(&prepared),
+        cloud: prepared.clone(),
+    })];
+    if let Descriptor::Vector(vector) = comparer.describe(&prepared)? {
+        if comparer.method == Method::PointNet {
+            events.push(Event::EmbeddingComputed(EmbeddingComputed {
+                object: name.to_string(),
+                model_id: comparer.model_id().to_string(),
+                vector,
+            }));
+        }
+    }
+    let seqs = store.append_batch(&events)?;
+    println!(
+        "added {name} ({} points) as events {}..{}",
+        raw.len(),
+        seqs.start,
+        seqs.end
+    );
+    Ok(())
+}
+
+/// `engram similarity query`: the nearest known parts to a cloud.
+pub fn query(
+    store: &Store,
+    name: Option<&str>,
+    raw: &[[f32; 3]],
+    comparer: &Comparer,
+    top: usize,
+    as_json: bool,
+) -> anyhow::Result<()> {
+    let q = comparer.describe(raw)?;
+    let mut ranked: Vec<(String, f32)> = known_clouds(store)?
+        .into_iter()
+        .filter(|(n, _)| Some(n.as_str()) != name)
+        .map(|(n, c)| {
+            comparer
+                .describe(&c)
+                .map(|d| (n, comparer.distance(&q, &d)))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
+    ranked.truncate(top);
+    if as_json {
+        let list: Vec<_> = ranked
+            .iter()
+            .map(|(n, d)| json!({"part": n, "distance": d}))
+            .collect();
+        println!(
+            "{}",
+            json!({"query": name, "method": comparer.model_id(), "nearest": list})
+        );
+    } else {
+        let mut t = Table::new(&["rank", "part", "distance"]);
+        for (i, (n, d)) in ranked.iter().enumerate() {
+            t.row(vec![(i + 1).to_string(), n.clone(), format!("{d:.4}")]);
+        }
+        print!("{}", t.render());
+    }
+    Ok(())
+}
+
+/// `engram similarity matrix`: distances between all known parts.
+pub fn matrix(store: &Store, comparer: &Comparer, as_json: bool) -> anyhow::Result<()> {
+    let known = known_clouds(store)?;
+    let descriptors: Vec<Descriptor> = known
+        .iter()
+        .map(|(_, c)| comparer.describe(c))
+        .collect::<anyhow::Result<_>>()?;
+    let n = known.len();
+    let d: Vec<Vec<f32>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| comparer.distance(&descriptors[i], &descriptors[j]))
+                .collect()
+        })
+        .collect();
+    if as_json {
+        let names: Vec<&str> = known.iter().map(|(n, _)| n.as_str()).collect();
+        println!(
+            "{}",
+            json!({"method": comparer.model_id(), "parts": names, "distances": d})
+        );
+        return Ok(());
+    }
+    let mut header = vec!["part", "nearest"];
+    let names: Vec<String> = known.iter().map(|(n, _)| n.clone()).collect();
+    header.extend(names.iter().map(String::as_str));
+    let mut t = Table::new(&header);
+    for i in 0..n {
+        let nearest = (0..n)
+            .filter(|&j| j != i)
+            .min_by(|&a, &b| d[i][a].total_cmp(&d[i][b]))
+            .map_or(String::new(), |j| names[j].clone());
+        let mut row = vec![names[i].clone(), nearest];
+        row.extend(d[i].iter().map(|v| format!("{v:.3}")));
+        t.row(row);
+    }
+    print!("{}", t.render());
+    Ok(())
+}
