@@ -3,6 +3,7 @@
 
 mod blackbox;
 mod cmd;
+mod runner;
 mod space_file;
 mod table;
 
@@ -78,6 +79,38 @@ enum Command {
     Import {
         /// Input file.
         file: PathBuf,
+    },
+    /// The lifelong loop: part after part on the simulated cell, with transfer.
+    Life {
+        /// Parts in order (default: hex-nut, l-bracket, peg, peg-xl, bracket, bracket-vhacd).
+        #[arg(long, value_delimiter = ',', value_name = "A,B,…")]
+        parts: Option<Vec<String>>,
+        /// Runs per part.
+        #[arg(long, default_value_t = 1)]
+        runs: u32,
+        /// Transfer from the most similar known part, or not.
+        #[arg(long, value_enum, default_value_t = TransferArg::Nearest)]
+        transfer: TransferArg,
+        /// Parameter sets transferred.
+        #[arg(long, default_value_t = 3)]
+        transfer_count: usize,
+        /// Budget split init,infill,final.
+        #[arg(long, value_parser = parse_budget)]
+        budget: Option<engram_events::Budget>,
+        /// Grasp attempts per evaluation.
+        #[arg(long)]
+        attempts: Option<usize>,
+        /// A short demo: 3 parts, budget 8,6,3, 6 attempts per evaluation.
+        #[arg(long)]
+        quick: bool,
+        /// Seed of the whole life.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[command(flatten)]
+        compare: CompareArgs,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Tune any black box: one Bayesian-optimisation run, every trial in the log.
     Optimize(OptimizeCli),
@@ -174,6 +207,15 @@ enum SimCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+/// Whether a new part starts from a similar part's parameters.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum TransferArg {
+    /// Transfer from the most similar known part.
+    Nearest,
+    /// Cold start.
+    Off,
 }
 
 /// How clouds are compared.
@@ -349,6 +391,14 @@ enum KernelArg {
     Gauss,
 }
 
+fn method_of(m: MethodArg) -> cmd::similarity::Method {
+    match m {
+        MethodArg::Pointnet => cmd::similarity::Method::PointNet,
+        MethodArg::Chamfer => cmd::similarity::Method::Chamfer,
+        MethodArg::D2 => cmd::similarity::Method::D2,
+    }
+}
+
 fn parse_budget(s: &str) -> Result<engram_events::Budget, String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     let [init, infill, final_evals] = parts.as_slice() else {
@@ -480,14 +530,52 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Life {
+            parts,
+            runs,
+            transfer,
+            transfer_count,
+            budget,
+            attempts,
+            quick,
+            seed,
+            compare,
+            json,
+        } => {
+            let default_parts: Vec<String> = if quick {
+                vec!["peg".into(), "hex-nut".into(), "peg-xl".into()]
+            } else {
+                cmd::life::DEFAULT_PARTS
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect()
+            };
+            let args = cmd::life::LifeArgs {
+                parts: parts.unwrap_or(default_parts),
+                runs,
+                transfer: matches!(transfer, TransferArg::Nearest),
+                transfer_count,
+                budget: budget.unwrap_or(if quick {
+                    engram_events::Budget {
+                        init: 8,
+                        infill: 6,
+                        final_evals: 3,
+                    }
+                } else {
+                    engram_events::Budget::PAPER
+                }),
+                attempts: attempts.unwrap_or(if quick { 6 } else { 15 }),
+                seed,
+                method: method_of(compare.method),
+                model: compare.model.unwrap_or_else(cmd::similarity::default_model),
+                json,
+            };
+            cmd::life::run(&cmd::open(&data)?, &args)
+        }
         Command::Similarity(command) => {
-            use cmd::similarity::{Comparer, Method};
+            use cmd::similarity::Comparer;
             let comparer = |c: &CompareArgs| {
-                let method = match c.method {
-                    MethodArg::Pointnet => Method::PointNet,
-                    MethodArg::Chamfer => Method::Chamfer,
-                    MethodArg::D2 => Method::D2,
-                };
+                let method = method_of(c.method);
                 let model = c
                     .model
                     .clone()

@@ -1,6 +1,7 @@
 //! One module per command family; each turns arguments into library calls and prints.
 
 pub mod demo;
+pub mod life;
 pub mod log;
 pub mod memory;
 pub mod optimize;

@@ -2,21 +2,18 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use engram_events::{
-    Budget, Direction, Event, InfillKind, KernelKind, ParamSpace, Phase, RunFinished, RunId,
-    RunStarted, Termination, TrialEvaluated,
+    Budget, Direction, Event, InfillKind, KernelKind, ParamSpace, RunId, RunStarted,
 };
-use engram_optimizer::bo::{BoConfig, Optimizer, Outcome, Proposal};
-use engram_store::{Record, Store};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use engram_optimizer::bo::{BoConfig, Optimizer, Proposal};
+use engram_store::Store;
 use serde_json::json;
 
 use crate::blackbox::{split_command, BlackBox, Reply};
+use crate::runner::{self, Ending};
 use crate::table::{num, Table};
 
 /// Everything `engram optimize` was asked to do.
@@ -52,13 +49,6 @@ pub struct OptimizeArgs {
     pub trial_timeout_s: f64,
 }
 
-/// How the loop ended.
-enum Ending {
-    Finished,
-    Interrupted,
-    TooManyFailures(u32),
-}
-
 fn clock_seed() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -74,7 +64,7 @@ pub fn run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<ExitCode> {
         "--trial-timeout must be a positive number of seconds"
     );
     let (started, trials) = match args.resume {
-        Some(run) => load_run(store, run)?,
+        Some(run) => runner::load_run(store, run)?,
         None => (start_run(store, args)?, Vec::new()),
     };
     let config = BoConfig::from_run_started(&started)?;
@@ -90,52 +80,23 @@ pub fn run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<ExitCode> {
         );
     }
 
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // A second handler cannot be installed in the same process; tests run once.
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
-    }
+    let stop = runner::stop_flag();
     let timeout = Duration::from_secs_f64(args.trial_timeout_s);
     let mut boxes: Vec<BlackBox> = (0..args.parallel)
         .map(|_| BlackBox::new(argv.clone(), timeout))
         .collect();
-    let bar = progress(&started, opt.next_iteration());
-    let mut consecutive_failures = 0u32;
-    let ending = loop {
-        if opt.is_finished() {
-            break Ending::Finished;
-        }
-        if stop.load(Ordering::SeqCst) {
-            break Ending::Interrupted;
-        }
-        let batch = opt.ask_batch(args.parallel as usize)?;
-        if batch.is_empty() {
-            break Ending::Finished;
-        }
-        let results = evaluate_batch(&mut boxes, &started.space, &batch);
-        for (proposal, (reply, wall)) in batch.iter().zip(results) {
-            let trial = trial_event(&started, proposal, &reply, wall);
-            store.append(&Event::TrialEvaluated(trial))?;
-            let outcome = match reply {
-                Reply::Score { score, .. } => {
-                    consecutive_failures = 0;
-                    Outcome::Score(score)
-                }
-                Reply::Failed(why) => {
-                    consecutive_failures += 1;
-                    bar.println(format!("trial {} failed: {why}", proposal.iteration));
-                    Outcome::Failure(why)
-                }
-            };
-            opt.tell(proposal.iteration, &outcome)?;
-            bar.inc(1);
-        }
-        bar.set_message(status(&opt, &started));
-        if consecutive_failures >= args.max_failures {
-            break Ending::TooManyFailures(consecutive_failures);
-        }
-    };
+    let bar = runner::progress(&started, opt.next_iteration());
+    let space = started.space.clone();
+    let ending = runner::drive(
+        store,
+        &started,
+        &mut opt,
+        args.parallel as usize,
+        args.max_failures,
+        &stop,
+        &bar,
+        &mut |batch| evaluate_batch(&mut boxes, &space, batch),
+    )?;
     bar.finish_and_clear();
     match ending {
         Ending::Finished => finish(store, &started, &mut opt, args.json),
@@ -207,27 +168,6 @@ fn start_run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<RunStarted> {
     Ok(started)
 }
 
-fn load_run(store: &Store, run: RunId) -> anyhow::Result<(RunStarted, Vec<TrialEvaluated>)> {
-    let entry = store
-        .with_memories(|m| m.episodic().run(run).cloned())?
-        .with_context(|| format!("there is no run {run} in this log"))?;
-    if entry.finished_seq.is_some() {
-        bail!("run {run} has already finished; nothing to resume");
-    }
-    let seq = entry
-        .started_seq
-        .with_context(|| format!("run {run} has trials but no run_started event"))?;
-    let Some(Record {
-        event: Event::RunStarted(started),
-        ..
-    }) = store.get(seq)?
-    else {
-        bail!("record {seq} should be run {run}'s run_started event");
-    };
-    let trials = store.trials(run)?.into_iter().map(|(_, t)| t).collect();
-    Ok((started, trials))
-}
-
 fn evaluate_batch(
     boxes: &mut [BlackBox],
     space: &ParamSpace,
@@ -258,79 +198,13 @@ fn evaluate_batch(
     })
 }
 
-fn trial_event(
-    started: &RunStarted,
-    p: &Proposal,
-    reply: &Reply,
-    wall: Duration,
-) -> TrialEvaluated {
-    let (score, attempts, successes, failure) = match reply {
-        Reply::Score {
-            score,
-            attempts,
-            successes,
-        } => (Some(*score), *attempts, *successes, None),
-        Reply::Failed(why) => (None, 0, 0, Some(why.chars().take(1000).collect())),
-    };
-    TrialEvaluated {
-        run: started.run,
-        iteration: p.iteration,
-        phase: p.phase,
-        params: started.space.to_physical(&p.unit),
-        unit_params: p.unit.clone(),
-        score,
-        attempts,
-        successes,
-        wall_time_us: wall.as_micros() as u64,
-        failure,
-    }
-}
-
-fn progress(started: &RunStarted, done: u32) -> ProgressBar {
-    let bar = ProgressBar::with_draw_target(
-        Some(u64::from(started.budget.total())),
-        ProgressDrawTarget::stderr(),
-    );
-    let style = ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> ");
-    bar.set_style(style);
-    bar.set_prefix(format!("run {} {}", started.run, started.object));
-    bar.set_position(u64::from(done));
-    bar
-}
-
-fn status(opt: &Optimizer, started: &RunStarted) -> String {
-    let it = opt.next_iteration();
-    let phase = if it >= started.budget.total() {
-        Phase::Final
-    } else {
-        opt.phase_of(it)
-    };
-    format!(
-        "{} · best predicted {}",
-        phase.name(),
-        num(opt.best_predicted(), 2)
-    )
-}
-
 fn finish(
     store: &Store,
     started: &RunStarted,
     opt: &mut Optimizer,
     as_json: bool,
 ) -> anyhow::Result<ExitCode> {
-    let rec = opt.recommendation()?;
-    let finished = RunFinished {
-        run: started.run,
-        object: started.object.clone(),
-        best_params: started.space.to_physical(&rec.unit),
-        best_unit_params: rec.unit.clone(),
-        predicted: rec.predicted,
-        final_scores: opt.final_scores(),
-        termination: Termination::Completed,
-    };
-    store.append(&Event::RunFinished(finished.clone()))?;
+    let finished = runner::finish(store, started, opt)?;
     if as_json {
         println!(
             "{}",

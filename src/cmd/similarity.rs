@@ -201,6 +201,11 @@ impl Comparer {
         })
     }
 
+    /// The method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
     /// Identifier of the model (for `EmbeddingComputed` events).
     pub fn model_id(&self) -> &str {
         &self.model_id

@@ -291,3 +291,23 @@ fn every_criterion_runs_to_the_end() {
         assert!(opt.recommendation().unwrap().predicted.is_some());
     }
 }
+
+#[test]
+fn constant_scores_do_not_crash_the_model() {
+    // Regression: a cell that never succeeds gives all-zero scores; the GP used to fail
+    // with "singular" and stop the run.
+    let config = BoConfig::builder(9)
+        .budget(Budget {
+            init: 4,
+            infill: 3,
+            final_evals: 2,
+        })
+        .build()
+        .unwrap();
+    let mut opt = Optimizer::new(config);
+    while let Some(p) = opt.ask().unwrap() {
+        opt.tell(p.iteration, &Outcome::Score(0.0)).unwrap();
+    }
+    assert!(opt.is_finished());
+    assert_eq!(opt.final_scores(), [0.0, 0.0]);
+}

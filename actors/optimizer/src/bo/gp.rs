@@ -188,8 +188,10 @@ fn factor(pairs: &Pairs, y: &[f64], kernel: KernelKind, hyper: &Hyper) -> Option
     let mut w = z.clone();
     dense::forward_solve(&l, n, &mut w);
     dense::backward_solve(&l, n, &mut w);
-    let v = dense::dot(&z, &w) / n as f64;
-    if !(v > 0.0 && v.is_finite()) {
+    // Constant data (all residuals zero) would give v = 0: floor it, so a flat model
+    // exists instead of no model at all.
+    let v = (dense::dot(&z, &w) / n as f64).max(1e-12);
+    if !v.is_finite() {
         return None;
     }
     let log_det: f64 = 2.0 * (0..n).map(|i| l[i * n + i].ln()).sum::<f64>();

@@ -428,7 +428,11 @@ impl Optimizer {
             .min_by(|a, b| a.1.total_cmp(b.1))
             .map(|(i, _)| x[i].clone())
             .unwrap_or_else(|| vec![0.5; d]);
-        let mut gp = Gp::fit(&x, &y, &self.config.gp, &mut rng)?;
+        let mut gp = match Gp::fit(&x, &y, &self.config.gp, &mut rng) {
+            Ok(gp) => gp,
+            // No usable model (degenerate data): explore at random rather than stop.
+            Err(_) => return Ok(((0..d).map(|_| rng.uniform()).collect(), None)),
+        };
         let best_mean = gp
             .predict_many(&x)
             .iter()

@@ -1,0 +1,143 @@
+//! `engram life` end to end: transfer, idempotent restart, and SIGKILL resume.
+
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::Duration;
+
+fn engram(data: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_engram"))
+        .arg("--data")
+        .arg(data)
+        .args(args)
+        .output()
+        .expect("engram runs")
+}
+
+fn ok(data: &Path, args: &[&str]) -> String {
+    let out = engram(data, args);
+    assert!(
+        out.status.success(),
+        "engram {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+const SMALL: [&str; 8] = [
+    "life",
+    "--parts",
+    "peg,hex-nut,peg-xl",
+    "--budget",
+    "4,2,2",
+    "--attempts",
+    "2",
+    "--json",
+];
+
+fn episodic(data: &Path) -> Vec<serde_json::Value> {
+    let v: serde_json::Value =
+        serde_json::from_str(&ok(data, &["memory", "episodic", "--json"])).unwrap();
+    v.as_array().unwrap().clone()
+}
+
+#[test]
+fn a_life_transfers_from_the_most_similar_part_and_a_restart_repeats_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ok(dir.path(), &SMALL);
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    let runs = summary["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3);
+    assert_eq!(
+        runs[0]["transfer_from"],
+        serde_json::Value::Null,
+        "the first part starts cold"
+    );
+    assert_eq!(runs[2]["part"], "peg-xl");
+    assert_eq!(
+        runs[2]["transfer_from"], "peg",
+        "peg-xl inherits from its near twin"
+    );
+    // The transferred sets are in peg-xl's initial design, recorded as such.
+    let log = ok(dir.path(), &["replay", "--json"]);
+    let started: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|e| e["type"] == "run_started")
+        .collect();
+    let xl = started
+        .iter()
+        .find(|e| e["payload"]["object"] == "peg-xl")
+        .unwrap();
+    assert_eq!(xl["payload"]["transferred"][0]["from_object"], "peg");
+    let trials = &episodic(dir.path())[2]["trials"];
+    assert_eq!(trials[3]["phase"], "transfer");
+    assert_eq!(
+        trials[3]["unit_params"],
+        xl["payload"]["transferred"][0]["unit_params"]
+    );
+    // Starting the same life again finds everything done.
+    let again: serde_json::Value =
+        serde_json::from_str(ok(dir.path(), &SMALL).lines().last().unwrap()).unwrap();
+    assert_eq!(again["runs"].as_array().unwrap().len(), 0);
+    assert_eq!(episodic(dir.path()).len(), 3);
+}
+
+#[test]
+fn a_life_killed_mid_run_continues_where_it_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_engram"))
+        .arg("--data")
+        .arg(dir.path())
+        .args([
+            "life",
+            "--parts",
+            "peg,hex-nut",
+            "--budget",
+            "8,6,3",
+            "--attempts",
+            "3",
+            "--json",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let before: usize = episodic(dir.path())
+        .iter()
+        .map(|r| r["trials"].as_array().unwrap().len())
+        .sum();
+    assert!(
+        before < 34,
+        "the life finished before it was killed; the test needs a longer one"
+    );
+    let out = ok(
+        dir.path(),
+        &[
+            "life",
+            "--parts",
+            "peg,hex-nut",
+            "--budget",
+            "8,6,3",
+            "--attempts",
+            "3",
+            "--json",
+        ],
+    );
+    assert!(out.contains("\"runs\""));
+    let runs = episodic(dir.path());
+    assert_eq!(runs.len(), 2, "one run per part, none duplicated");
+    for r in &runs {
+        let its: Vec<u64> = r["trials"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["iteration"].as_u64().unwrap())
+            .collect();
+        assert_eq!(its, (0..17).collect::<Vec<_>>(), "every iteration once");
+        assert!(r["finished_seq"].is_u64());
+    }
+    assert!(ok(dir.path(), &["verify"]).contains("log ok"));
+}
