@@ -1,26 +1,8 @@
 //! End-to-end tests of the `engram` binary.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn engram(data: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_engram"))
-        .arg("--data")
-        .arg(data)
-        .args(args)
-        .output()
-        .expect("engram runs")
-}
-
-fn ok(data: &Path, args: &[&str]) -> String {
-    let out = engram(data, args);
-    assert!(
-        out.status.success(),
-        "engram {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+use common::{engram, ok};
 
 #[test]
 fn demo_writes_a_log_that_every_command_reads_back() {

@@ -1,27 +1,12 @@
 //! `engram life` end to end: transfer, idempotent restart, and SIGKILL resume.
 
+mod common;
+
+use common::ok;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::Duration;
-
-fn engram(data: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_engram"))
-        .arg("--data")
-        .arg(data)
-        .args(args)
-        .output()
-        .expect("engram runs")
-}
-
-fn ok(data: &Path, args: &[&str]) -> String {
-    let out = engram(data, args);
-    assert!(
-        out.status.success(),
-        "engram {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
 
 const SMALL: [&str; 8] = [
     "life",

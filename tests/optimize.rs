@@ -1,7 +1,11 @@
 //! `engram optimize` against a real child process (tests/fixtures/evaluator.py).
 
+mod common;
+
+use common::engram;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -11,15 +15,6 @@ fn fixture(name: &str) -> PathBuf {
 
 fn evaluator(extra: &str) -> String {
     format!("python3 {} {extra}", fixture("evaluator.py").display())
-}
-
-fn engram(data: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_engram"))
-        .arg("--data")
-        .arg(data)
-        .args(args)
-        .output()
-        .expect("engram runs")
 }
 
 fn optimize(data: &Path, extra_eval: &str, more: &[&str]) -> Output {

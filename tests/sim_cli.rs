@@ -1,26 +1,8 @@
 //! `engram sim …` end to end, and `engram optimize` tuning the simulated cell.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn engram(data: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_engram"))
-        .arg("--data")
-        .arg(data)
-        .args(args)
-        .output()
-        .expect("engram runs")
-}
-
-fn ok(data: &Path, args: &[&str]) -> String {
-    let out = engram(data, args);
-    assert!(
-        out.status.success(),
-        "engram {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+use common::{engram, ok};
 
 const PEG: &str = "0.005,0.36,0.034,244.16,55.925,0.023,0.006,0.006,0.778";
 

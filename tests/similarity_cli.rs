@@ -1,26 +1,8 @@
 //! `engram similarity …` end to end.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn engram(data: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_engram"))
-        .arg("--data")
-        .arg(data)
-        .args(args)
-        .output()
-        .expect("engram runs")
-}
-
-fn ok(data: &Path, args: &[&str]) -> String {
-    let out = engram(data, args);
-    assert!(
-        out.status.success(),
-        "engram {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
+use common::{engram, ok};
 
 /// A ring-like cloud as an ascii PLY (a washer seen by some scanner).
 fn ring_ply(scale: f32) -> String {

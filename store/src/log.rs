@@ -37,9 +37,17 @@ pub struct StoreBuilder {
     clock: Clock,
     cache_bytes: u64,
     catch_up: bool,
+    lock_wait: Duration,
 }
 
 impl StoreBuilder {
+    /// How long `open` retries while the directory is locked (default 1 s): covers a
+    /// store of this process that is still closing; another process's lock outlasts it.
+    pub fn lock_wait(mut self, wait: Duration) -> Self {
+        self.lock_wait = wait;
+        self
+    }
+
     /// Sets the clock that stamps `recorded_at` (default: the system clock).
     pub fn clock(mut self, clock: Clock) -> Self {
         self.clock = clock;
@@ -65,16 +73,27 @@ impl StoreBuilder {
     /// Fails with [`StoreError::Locked`] if another process holds it.
     pub fn open(self) -> Result<Store, StoreError> {
         let path = self.dir.join(DB_DIR);
-        let db = sled::Config::new()
-            .path(&path)
-            .cache_capacity(self.cache_bytes)
-            .open()
-            .map_err(|e| match e {
-                sled::Error::Io(ref io) if io.to_string().contains("could not acquire lock") => {
-                    StoreError::Locked { path: path.clone() }
+        // A store dropped a moment ago in this process may still hold the file lock
+        // while sled's flusher thread winds down: retry briefly before calling it taken.
+        let deadline = Instant::now() + self.lock_wait;
+        let db = loop {
+            let opened = sled::Config::new()
+                .path(&path)
+                .cache_capacity(self.cache_bytes)
+                .open();
+            match opened {
+                Ok(db) => break db,
+                Err(sled::Error::Io(ref io))
+                    if io.to_string().contains("could not acquire lock") =>
+                {
+                    if Instant::now() >= deadline {
+                        return Err(StoreError::Locked { path });
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
                 }
-                other => StoreError::Db(other),
-            })?;
+                Err(other) => return Err(StoreError::Db(other)),
+            }
+        };
         let log = db.open_tree(LOG_TREE)?;
         let mut writer = Writer {
             next_seq: 0,
@@ -186,6 +205,7 @@ impl Store {
             clock: system_clock,
             cache_bytes: 64 << 20,
             catch_up: true,
+            lock_wait: Duration::from_secs(1),
         }
     }
 

@@ -251,3 +251,16 @@ fn a_corrupt_last_record_stops_the_writer_but_not_the_reader() {
     assert_eq!(store.verify().unwrap().first_bad_seq(), Some(n as u64 - 1));
     assert_eq!(store.read_from(0).filter(|r| r.is_ok()).count(), n - 1);
 }
+
+#[test]
+fn reopening_right_after_a_drop_is_not_locked() {
+    // Regression: under load, sled's flusher thread could still hold the file lock just
+    // after the last handle was dropped, and the reopen failed with `Locked`.
+    let dir = tempfile::tempdir().unwrap();
+    let event = &common::lifelong_log(31, 0, 0)[0];
+    for i in 0..30u64 {
+        let store = Store::open(dir.path()).unwrap();
+        assert_eq!(store.append(event).unwrap(), i);
+        drop(store);
+    }
+}
