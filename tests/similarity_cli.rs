@@ -167,3 +167,67 @@ fn the_shipped_model_pairs_the_near_identical_parts() {
     assert_eq!(nearest("bracket"), "bracket-vhacd");
     assert_eq!(nearest("bracket-vhacd"), "bracket");
 }
+
+#[test]
+fn finetuning_retrains_the_head_and_keeps_the_features() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ft.safetensors");
+    let msg = ok(
+        dir.path(),
+        &[
+            "similarity",
+            "finetune",
+            "--steps",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        msg.contains("fine-tuned the head on 15 parts: 2 steps"),
+        "{msg}"
+    );
+    // Early layers frozen: the embeddings, hence the distances, are the pre-trained ones.
+    let base = ok(
+        dir.path(),
+        &[
+            "similarity",
+            "query",
+            "--part",
+            "peg",
+            "--top",
+            "3",
+            "--json",
+        ],
+    );
+    let tuned = ok(
+        dir.path(),
+        &[
+            "similarity",
+            "query",
+            "--part",
+            "peg",
+            "--top",
+            "3",
+            "--json",
+            "--model",
+            out.to_str().unwrap(),
+        ],
+    );
+    let dist = |s: &str| -> Vec<f64> {
+        let v: serde_json::Value = serde_json::from_str(s).unwrap();
+        v["nearest"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n["distance"].as_f64().unwrap())
+            .collect()
+    };
+    let (a, b) = (dist(&base), dist(&tuned));
+    assert!(
+        a.iter()
+            .zip(&b)
+            .all(|(x, y)| (x - y).abs() < 1e-3 * x.abs().max(1.0)),
+        "{a:?} vs {b:?}"
+    );
+}
