@@ -330,12 +330,12 @@ impl Store {
     }
 
     fn catch_up_locked(&self, memories: &mut Memories) -> Result<(), StoreError> {
-        let before = memories.clone_positions();
+        let before = memories.positions();
         for record in self.read_from(memories.min_next_seq()) {
             let record = record?;
             memories.offer(record.seq, &record.event);
         }
-        if memories.clone_positions() != before {
+        if memories.positions() != before {
             self.persist(memories)?;
         }
         Ok(())
@@ -402,7 +402,7 @@ impl Store {
 }
 
 impl Memories {
-    fn clone_positions(&self) -> [u64; 3] {
+    fn positions(&self) -> [u64; 3] {
         [
             self.episodic.next_seq,
             self.procedural.next_seq,
