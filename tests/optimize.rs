@@ -214,32 +214,19 @@ fn bad_spaces_and_budgets_are_refused_before_anything_runs() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("must be < high"));
     let space = fixture("branin.toml");
-    let out = engram(
-        dir.path(),
-        &[
+    let refused = |extra: &[&str]| {
+        let mut args = vec![
             "optimize",
             "--space",
             space.to_str().unwrap(),
             "--evaluator",
             &eval,
-            "--beta",
-            "1.5",
-        ],
-    );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("beta must be in (0, 1)"));
-    let out = engram(
-        dir.path(),
-        &[
-            "optimize",
-            "--space",
-            space.to_str().unwrap(),
-            "--evaluator",
-            &eval,
-            "--budget",
-            "1,2",
-        ],
-    );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("init,infill,final"));
+        ];
+        args.extend_from_slice(extra);
+        String::from_utf8_lossy(&engram(dir.path(), &args).stderr).into_owned()
+    };
+    assert!(refused(&["--beta", "1.5"]).contains("beta must be in (0, 1)"));
+    assert!(refused(&["--budget", "1,2"]).contains("init,infill,final"));
     let out = engram(dir.path(), &["replay", "--json"]);
     assert!(
         String::from_utf8_lossy(&out.stdout).is_empty(),

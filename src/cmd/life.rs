@@ -118,7 +118,15 @@ fn transfer_source(
     let Some(me) = semantic.object(part) else {
         return Ok(None);
     };
-    let mine = comparer.describe(&me.cloud)?;
+    // The semantic memory already holds each part's embedding by model id (recorded when
+    // the part was observed): use it, and embed only what has none.
+    let describe = |entry: &engram_store::SemanticEntry| -> anyhow::Result<Descriptor> {
+        match (comparer.method(), entry.embeddings.get(comparer.model_id())) {
+            (Method::PointNet, Some(stored)) => Ok(Descriptor::Vector(stored.vector.clone())),
+            _ => comparer.describe(&entry.cloud),
+        }
+    };
+    let mine = describe(me)?;
     let mut best: Option<(String, f32)> = None;
     for (name, entries) in procedural.objects() {
         if name == part || entries.is_empty() {
@@ -127,7 +135,7 @@ fn transfer_source(
         let Some(other) = semantic.object(name).filter(|e| !e.cloud.is_empty()) else {
             continue;
         };
-        let d = comparer.distance(&mine, &comparer.describe(&other.cloud)?);
+        let d = comparer.distance(&mine, &describe(other)?);
         if best.as_ref().is_none_or(|(_, bd)| d < *bd) {
             best = Some((name.clone(), d));
         }
