@@ -1,7 +1,6 @@
 //! `engram`: the command line of Engram. The only place that reads arguments, files named
 //! by the user and the environment; everything else lives in the library crates.
 
-mod blackbox;
 mod cmd;
 mod runner;
 mod space_file;
@@ -24,6 +23,16 @@ struct Cli {
         value_name = "DIR"
     )]
     data: PathBuf,
+
+    /// Bus domain: processes see each other on the bus only within one domain.
+    #[arg(
+        long,
+        global = true,
+        env = "ENGRAM_BUS_DOMAIN",
+        default_value = "engram",
+        value_name = "NAME"
+    )]
+    bus_domain: String,
 
     #[command(subcommand)]
     command: Command,
@@ -108,10 +117,29 @@ enum Command {
         seed: u64,
         #[command(flatten)]
         compare: CompareArgs,
+        /// Infill criterion of every run.
+        #[arg(long, value_enum, default_value_t = LifeInfillArg::Eqi)]
+        infill: LifeInfillArg,
+        /// Where trials are evaluated: an evaluator in this process, or one started
+        /// elsewhere with `engram actor evaluator` (found through the bus).
+        #[arg(long, value_enum, default_value_t = EvaluatorArg::Local)]
+        evaluator: EvaluatorArg,
+        /// How long to wait for an evaluator's answer before the trial counts as failed.
+        #[arg(long, default_value = "10m", value_parser = humantime::parse_duration)]
+        trial_timeout: std::time::Duration,
+        /// Also register clouds that a vision process publishes on `engram/vision/cloud`.
+        #[arg(long)]
+        vision: bool,
         /// Print the summary as JSON.
         #[arg(long)]
         json: bool,
     },
+    /// Run one actor in its own process; the others find it through the bus.
+    #[command(subcommand)]
+    Actor(ActorCommand),
+    /// Talk to the vision side of the bus.
+    #[command(subcommand)]
+    Vision(VisionCommand),
     /// Tune any black box: one Bayesian-optimisation run, every trial in the log.
     Optimize(OptimizeCli),
     /// The simulated bin-picking cell.
@@ -179,6 +207,23 @@ enum SimCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Write a part's point cloud as a PLY file (for `similarity add`, the vision bus).
+    Cloud {
+        #[command(flatten)]
+        part: PartArgs,
+        /// Output file.
+        #[arg(long, value_name = "FILE.ply")]
+        out: PathBuf,
+        /// Points sampled on the surface.
+        #[arg(long, default_value_t = 2048)]
+        points: usize,
+        /// Only what a top-down camera sees of the part in a random pose.
+        #[arg(long)]
+        partial: bool,
+        /// Seed of the sampling (and the pose).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Draw the heap and the depth image with the chosen grasp to a PNG.
     Render {
         #[command(flatten)]
@@ -207,6 +252,69 @@ enum SimCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+/// The actors that can run alone.
+#[derive(Debug, Subcommand)]
+enum ActorCommand {
+    /// The evaluator and its robot: answers `engram/trial/request` on the bus.
+    Evaluator {
+        /// Use an external black box (JSON lines, as for `engram optimize`) as the robot
+        /// instead of the simulated cell.
+        #[arg(long, value_name = "COMMAND")]
+        external: Option<String>,
+        /// Time limit of one external evaluation.
+        #[arg(long, default_value = "10m", value_parser = humantime::parse_duration)]
+        trial_timeout: std::time::Duration,
+    },
+    /// The similarity actor: registers clouds from `engram/vision/cloud` in the semantic
+    /// memory of --data (with its memory actor, the log's single writer) and answers
+    /// on `engram/similarity/nearest`. The catalogue parts are registered first.
+    Similarity {
+        #[command(flatten)]
+        compare: CompareArgs,
+        /// Most points accepted in one cloud.
+        #[arg(long, default_value_t = 1_000_000)]
+        max_points: usize,
+    },
+}
+
+/// Vision commands.
+#[derive(Debug, Subcommand)]
+enum VisionCommand {
+    /// Publish a cloud on `engram/vision/cloud` and print the similarity actor's answer.
+    Send {
+        /// The object's name.
+        #[arg(long)]
+        name: String,
+        /// The cloud (PLY, XYZ or CSV).
+        #[arg(long, value_name = "FILE")]
+        cloud: PathBuf,
+        /// How long to wait for the answer.
+        #[arg(long, default_value = "20s", value_parser = humantime::parse_duration)]
+        timeout: std::time::Duration,
+        /// Print the answer as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Where trials are evaluated.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum EvaluatorArg {
+    /// In this process.
+    Local,
+    /// By an `engram actor evaluator` running elsewhere.
+    Remote,
+}
+
+/// Infill criteria of `life`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum LifeInfillArg {
+    /// Expected quantile improvement (β = 0.7), as the paper.
+    Eqi,
+    /// Expected improvement.
+    Ei,
 }
 
 /// Whether a new part starts from a similar part's parameters.
@@ -427,6 +535,7 @@ enum MemoryKind {
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let data = cli.data;
+    engram_bus::domain::use_domain(&cli.bus_domain)?;
     match cli.command {
         Command::Memory {
             kind,
@@ -520,6 +629,15 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     };
                     cmd::sim::render(&choice(part), &params, seed, &out)?;
                 }
+                SimCommand::Cloud {
+                    part,
+                    out,
+                    points,
+                    partial,
+                    seed,
+                } => {
+                    cmd::sim::cloud(&choice(part), points, partial, seed, &out)?;
+                }
                 SimCommand::Evaluator {
                     part,
                     attempts,
@@ -540,6 +658,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             quick,
             seed,
             compare,
+            infill,
+            evaluator,
+            trial_timeout,
+            vision,
             json,
         } => {
             let default_parts: Vec<String> = if quick {
@@ -569,9 +691,46 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 method: method_of(compare.method),
                 model: compare.model.unwrap_or_else(cmd::similarity::default_model),
                 json,
+                infill: match infill {
+                    LifeInfillArg::Eqi => engram_events::InfillKind::Eqi,
+                    LifeInfillArg::Ei => engram_events::InfillKind::Ei,
+                },
+                local_evaluator: matches!(evaluator, EvaluatorArg::Local),
+                listen_vision: vision,
+                trial_timeout,
             };
-            cmd::life::run(&cmd::open(&data)?, &args)
+            cmd::life::run(cmd::open(&data)?, &args)
         }
+        Command::Actor(ActorCommand::Evaluator {
+            external,
+            trial_timeout,
+        }) => {
+            let backend = match external {
+                Some(command) => engram_robot::Backend::External {
+                    argv: engram_robot::split_command(&command)?,
+                    timeout: trial_timeout,
+                },
+                None => engram_robot::Backend::Sim(engram_sim::eval::SimConfig::default()),
+            };
+            cmd::actor::evaluator(backend)
+        }
+        Command::Actor(ActorCommand::Similarity {
+            compare,
+            max_points,
+        }) => {
+            let model = compare
+                .model
+                .clone()
+                .unwrap_or_else(cmd::similarity::default_model);
+            let comparer = cmd::similarity::Comparer::new(method_of(compare.method), &model)?;
+            cmd::actor::similarity(cmd::open(&data)?, comparer, max_points)
+        }
+        Command::Vision(VisionCommand::Send {
+            name,
+            cloud,
+            timeout,
+            json,
+        }) => cmd::actor::send_cloud(&name, &cloud, timeout, json),
         Command::Similarity(command) => {
             use cmd::similarity::Comparer;
             let comparer = |c: &CompareArgs| {
@@ -656,7 +815,19 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// Logs (and tracing spans) go to stderr; `RUST_LOG` chooses what is shown.
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
 fn main() -> ExitCode {
+    init_tracing();
     match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {

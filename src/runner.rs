@@ -1,18 +1,20 @@
 //! Driving one BO run to its end: ask, evaluate, record, tell — shared by
-//! `engram optimize` (an external black box) and `engram life` (the simulated cell).
+//! `engram optimize` (an external black box, in this process). `engram life` drives its
+//! runs through the actors instead; both record runs with `engram_optimizer::record`.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use engram_events::{Event, Phase, RunFinished, RunId, RunStarted, Termination, TrialEvaluated};
-use engram_optimizer::bo::{Optimizer, Outcome, Proposal};
+use engram_events::{Event, Phase, RunFinished, RunId, RunStarted, TrialEvaluated};
+use engram_optimizer::bo::{Optimizer, Proposal};
 use engram_store::{Record, Store};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use crate::blackbox::Reply;
 use crate::table::num;
+use engram_optimizer::record::{run_finished, trial_event, Evaluated};
+use engram_robot::Reply;
 
 /// Evaluates a batch of proposals: one reply and its wall time per proposal, in order.
 pub type Evaluate<'a> = dyn FnMut(&[Proposal]) -> Vec<(Reply, Duration)> + 'a;
@@ -41,32 +43,19 @@ pub fn stop_flag() -> Arc<AtomicBool> {
     .clone()
 }
 
-/// The trial event of one evaluated proposal.
-pub fn trial_event(
-    started: &RunStarted,
-    p: &Proposal,
-    reply: &Reply,
-    wall: Duration,
-) -> TrialEvaluated {
-    let (score, attempts, successes, failure) = match reply {
+/// What the log records of a black box's reply.
+pub fn evaluated(reply: Reply) -> Evaluated {
+    match reply {
         Reply::Score {
             score,
             attempts,
             successes,
-        } => (Some(*score), *attempts, *successes, None),
-        Reply::Failed(why) => (None, 0, 0, Some(why.chars().take(1000).collect())),
-    };
-    TrialEvaluated {
-        run: started.run,
-        iteration: p.iteration,
-        phase: p.phase,
-        params: started.space.to_physical(&p.unit),
-        unit_params: p.unit.clone(),
-        score,
-        attempts,
-        successes,
-        wall_time_us: wall.as_micros() as u64,
-        failure,
+        } => Evaluated::Score {
+            score,
+            attempts,
+            successes,
+        },
+        Reply::Failed(why) => Evaluated::Failed(why),
     }
 }
 
@@ -127,21 +116,18 @@ pub fn drive(
         }
         let results = evaluate(&batch);
         for (proposal, (reply, wall)) in batch.iter().zip(results) {
+            let e = evaluated(reply);
             store.append(&Event::TrialEvaluated(trial_event(
-                started, proposal, &reply, wall,
+                started, proposal, &e, wall,
             )))?;
-            let outcome = match reply {
-                Reply::Score { score, .. } => {
-                    consecutive_failures = 0;
-                    Outcome::Score(score)
-                }
-                Reply::Failed(why) => {
+            match &e {
+                Evaluated::Score { .. } => consecutive_failures = 0,
+                Evaluated::Failed(why) => {
                     consecutive_failures += 1;
                     bar.suspend(|| eprintln!("trial {} failed: {why}", proposal.iteration));
-                    Outcome::Failure(why)
                 }
-            };
-            opt.tell(proposal.iteration, &outcome)?;
+            }
+            opt.tell(proposal.iteration, &e.outcome())?;
             bar.inc(1);
         }
         bar.set_message(status(opt, started));
@@ -157,16 +143,7 @@ pub fn finish(
     started: &RunStarted,
     opt: &mut Optimizer,
 ) -> anyhow::Result<RunFinished> {
-    let rec = opt.recommendation()?;
-    let finished = RunFinished {
-        run: started.run,
-        object: started.object.clone(),
-        best_params: started.space.to_physical(&rec.unit),
-        best_unit_params: rec.unit.clone(),
-        predicted: rec.predicted,
-        final_scores: opt.final_scores(),
-        termination: Termination::Completed,
-    };
+    let finished = run_finished(started, opt)?;
     store.append(&Event::RunFinished(finished.clone()))?;
     Ok(finished)
 }

@@ -5,7 +5,6 @@ mod common;
 use common::ok;
 
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 
 const SMALL: [&str; 8] = [
@@ -70,9 +69,7 @@ fn a_life_transfers_from_the_most_similar_part_and_a_restart_repeats_nothing() {
 #[test]
 fn a_life_killed_mid_run_continues_where_it_stopped() {
     let dir = tempfile::tempdir().unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_engram"))
-        .arg("--data")
-        .arg(dir.path())
+    let mut child = common::command(dir.path())
         .args([
             "life",
             "--parts",

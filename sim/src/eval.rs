@@ -73,30 +73,46 @@ fn heap_top(img: &DepthImage, setup: &Setup) -> f32 {
     top
 }
 
-/// Runs `attempts` grasps with `params` on a heap of `part` built from `seed`. The same
-/// seed and parameters give the same result, bit for bit. When the bin empties, a
-/// fresh heap (from the same seed) is dropped.
-pub fn evaluate(
-    part: &Part,
-    params: &GraspParams,
-    config: &SimConfig,
-    attempts: usize,
-    seed: u64,
-) -> Evaluation {
-    let mut heap_rng = Rng::derive(seed, 1);
-    let mut camera_rng = Rng::derive(seed, 2);
-    let setup = config.setup();
-    let mut cell = Cell::heap(part, &config.cell, &mut heap_rng);
-    let mut steps = 0;
-    let mut out = Vec::with_capacity(attempts);
-    for _ in 0..attempts {
-        if cell.parts().is_empty() {
-            cell = Cell::heap(part, &config.cell, &mut heap_rng);
+/// One heap under the camera, grasped attempt after attempt: the robot's working
+/// state across the attempts of one evaluation. When the bin empties, a fresh heap
+/// (from the same seed) is dropped.
+pub struct Session<'a> {
+    part: &'a Part,
+    config: &'a SimConfig,
+    setup: Setup,
+    heap_rng: Rng,
+    camera_rng: Rng,
+    cell: Cell,
+    /// Physics steps so far, settling included.
+    pub steps: usize,
+}
+
+impl<'a> Session<'a> {
+    /// Drops a heap of `part` built from `seed`.
+    pub fn new(part: &'a Part, config: &'a SimConfig, seed: u64) -> Session<'a> {
+        let mut heap_rng = Rng::derive(seed, 1);
+        let camera_rng = Rng::derive(seed, 2);
+        let cell = Cell::heap(part, &config.cell, &mut heap_rng);
+        Session {
+            part,
+            config,
+            setup: config.setup(),
+            heap_rng,
+            camera_rng,
+            cell,
+            steps: 0,
         }
-        let img = capture(&cell, &config.camera, &mut camera_rng);
-        let attempt = match plan(&img, params, &setup) {
+    }
+
+    /// One attempt: capture, plan with `params`, execute.
+    pub fn attempt(&mut self, params: &GraspParams) -> Attempt {
+        if self.cell.parts().is_empty() {
+            self.cell = Cell::heap(self.part, &self.config.cell, &mut self.heap_rng);
+        }
+        let img = capture(&self.cell, &self.config.camera, &mut self.camera_rng);
+        let attempt = match plan(&img, params, &self.setup) {
             Err(why) => {
-                cell.shake(&mut heap_rng);
+                self.cell.shake(&mut self.heap_rng);
                 Attempt {
                     plan: None,
                     outcome: Outcome::NoGrasp(why.to_string()),
@@ -104,8 +120,13 @@ pub fn evaluate(
                 }
             }
             Ok(p) => {
-                let done = execute(&mut cell, &p, heap_top(&img, &setup), &config.gripper);
-                let settle = cell.settle(240);
+                let done = execute(
+                    &mut self.cell,
+                    &p,
+                    heap_top(&img, &self.setup),
+                    &self.config.gripper,
+                );
+                let settle = self.cell.settle(240);
                 Attempt {
                     plan: Some(p),
                     outcome: done.outcome,
@@ -113,14 +134,35 @@ pub fn evaluate(
                 }
             }
         };
-        steps += attempt.steps;
-        out.push(attempt);
+        self.steps += attempt.steps;
+        attempt
     }
-    let successes = out.iter().filter(|a| a.outcome == Outcome::Success).count() as u32;
+}
+
+/// The score of a list of attempts.
+pub fn summarise(attempts: Vec<Attempt>, steps: usize) -> Evaluation {
+    let successes = attempts
+        .iter()
+        .filter(|a| a.outcome == Outcome::Success)
+        .count() as u32;
     Evaluation {
-        score: 100.0 * f64::from(successes) / attempts.max(1) as f64,
+        score: 100.0 * f64::from(successes) / attempts.len().max(1) as f64,
         successes,
-        attempts: out,
+        attempts,
         steps,
     }
+}
+
+/// Runs `attempts` grasps with `params` on a heap of `part` built from `seed`. The same
+/// seed and parameters give the same result, bit for bit.
+pub fn evaluate(
+    part: &Part,
+    params: &GraspParams,
+    config: &SimConfig,
+    attempts: usize,
+    seed: u64,
+) -> Evaluation {
+    let mut session = Session::new(part, config, seed);
+    let out: Vec<Attempt> = (0..attempts).map(|_| session.attempt(params)).collect();
+    summarise(out, session.steps)
 }

@@ -1,27 +1,38 @@
 //! `engram life`: the robot meets part after part, tunes each by BO on the simulated
 //! cell, and starts each new part from what worked on the most similar part it knows.
 //!
+//! The life is the driver of the actors (`Actors`): the similarity actor registers each
+//! part and names its nearest known part, the optimizer actor drives the runs over the
+//! bus, the evaluator and robot actors grasp (in this process, or elsewhere with
+//! `engram actor evaluator`), and the memory actor writes every step to the log.
+//!
 //! Everything is in the log: killed at any moment and started again with the same
 //! command, it skips finished runs, resumes the unfinished one at its next iteration,
 //! and goes on — no trial lost or repeated.
 
 use std::time::{Duration, Instant};
 
+use actix::prelude::*;
 use anyhow::Context;
+use engram_bus::cloud::CloudLimits;
+use engram_evaluator::EvaluatorActor;
 use engram_events::{
-    cloud_digest, Budget, Direction, EmbeddingComputed, Event, InfillKind, KernelKind,
-    ObjectObserved, ObjectSource, ParamSpace, ParamSpec, RunStarted, TransferredPoint,
+    Budget, Direction, Event, InfillKind, KernelKind, ObjectSource, ParamSpace, ParamSpec,
+    RunStarted, TransferredPoint,
 };
-use engram_optimizer::bo::{BoConfig, Optimizer};
+use engram_memory::{Append, MemoryActor, Read};
+use engram_optimizer::actor::{Drive, OptimizerActor, OptimizerSettings, RunEnding, Timing};
+use engram_optimizer::bo::BoConfig;
 use engram_rng::Rng;
-use engram_sim::eval::{evaluate, SimConfig};
-use engram_sim::pipeline::{GraspParams, PARAMS};
-use engram_store::Store;
+use engram_robot::Backend;
+use engram_sim::eval::SimConfig;
+use engram_sim::pipeline::PARAMS;
+use engram_similarity::actor::{Listen, Nearest, Observe, SimilarityActor};
+use engram_store::{ProceduralMemory, Store};
 use serde_json::json;
 
-use super::similarity::{part_cloud, Comparer, Descriptor, Method, CLOUD_POINTS};
-use crate::blackbox::Reply;
-use crate::runner::{self, Ending};
+use super::similarity::{part_cloud, Comparer, Method};
+use crate::runner;
 use crate::table::{num, Table};
 
 /// What `engram life` was asked to do.
@@ -46,6 +57,15 @@ pub struct LifeArgs {
     pub model: std::path::PathBuf,
     /// Print the summary as JSON.
     pub json: bool,
+    /// Infill criterion.
+    pub infill: InfillKind,
+    /// Run an evaluator (and the simulated robot) in this process; otherwise one must
+    /// be running elsewhere (`engram actor evaluator`).
+    pub local_evaluator: bool,
+    /// Register clouds published on `engram/vision/cloud` while the life runs.
+    pub listen_vision: bool,
+    /// How long to wait for an evaluator's answer.
+    pub trial_timeout: Duration,
 }
 
 /// The built-in sequence: like the paper's A, B, C1, C2, D, D′.
@@ -73,74 +93,137 @@ pub fn grasp_space() -> ParamSpace {
     }
 }
 
-fn ensure_observed(
-    store: &Store,
-    part: &engram_sim::parts::Part,
-    comparer: &Comparer,
-) -> anyhow::Result<()> {
-    let known = store.with_memories(|m| {
-        m.semantic()
-            .object(&part.name)
-            .is_some_and(|e| !e.cloud.is_empty())
-    })?;
-    if known {
-        return Ok(());
+/// The actors of one life, each on its own thread, and how to stop them.
+pub struct Actors {
+    /// The log's single writer.
+    pub memory: Addr<MemoryActor>,
+    /// Registers parts and names the nearest known one.
+    pub similarity: Addr<SimilarityActor>,
+    /// Drives runs over the bus.
+    pub optimizer: Addr<OptimizerActor>,
+    /// The in-process evaluator, when there is one.
+    pub evaluator: Option<Addr<EvaluatorActor>>,
+    arbiters: Vec<Arbiter>,
+}
+
+impl Actors {
+    /// Starts the memory, similarity, optimizer and (with `local_evaluator`) the
+    /// evaluator and robot actors. Must be called inside an actix system.
+    pub fn start(
+        store: Store,
+        comparer: Comparer,
+        local_evaluator: bool,
+        listen_vision: bool,
+        settings: OptimizerSettings,
+    ) -> anyhow::Result<Actors> {
+        let arbiters: Vec<Arbiter> = (0..4).map(|_| Arbiter::new()).collect();
+        let memory = engram_memory::start(store, true, &arbiters[0].handle());
+        let listen = if listen_vision {
+            Listen::Bus(CloudLimits::default())
+        } else {
+            Listen::Messages
+        };
+        let similarity = engram_similarity::actor::start(
+            comparer,
+            memory.clone(),
+            listen,
+            &arbiters[1].handle(),
+        )
+        .context("starting the similarity actor")?;
+        let optimizer =
+            engram_optimizer::actor::start(memory.clone(), settings, &arbiters[2].handle())
+                .context("starting the optimizer actor")?;
+        let evaluator = if local_evaluator {
+            Some(
+                engram_evaluator::start(
+                    Backend::Sim(SimConfig::default()),
+                    grasp_space(),
+                    "engram-evaluator",
+                    &arbiters[3].handle(),
+                )
+                .context("starting the evaluator actor")?,
+            )
+        } else {
+            None
+        };
+        Ok(Actors {
+            memory,
+            similarity,
+            optimizer,
+            evaluator,
+            arbiters,
+        })
     }
-    let cloud = engram_similarity::cloud::prepare(&part_cloud(part), CLOUD_POINTS, 0)?;
-    let mut events = vec![Event::ObjectObserved(ObjectObserved {
-        object: part.name.clone(),
-        source: ObjectSource::Catalogue,
-        cloud_digest: cloud_digest(&cloud),
-        cloud: cloud.clone(),
-    })];
-    if let (Method::PointNet, Descriptor::Vector(vector)) =
-        (comparer.method(), comparer.describe(&cloud)?)
-    {
-        events.push(Event::EmbeddingComputed(EmbeddingComputed {
-            object: part.name.clone(),
-            model_id: comparer.model_id().to_string(),
-            vector,
-        }));
+
+    /// Runs a read-only query on the store through the memory actor.
+    pub async fn read<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&Store) -> Result<T, engram_store::StoreError> + Send + 'static,
+    ) -> anyhow::Result<T> {
+        Ok(self
+            .memory
+            .send(Read::new(f))
+            .await
+            .map_err(|_| anyhow::anyhow!("the memory actor stopped"))??)
     }
-    store.append_batch(&events)?;
-    Ok(())
+
+    /// Appends events through the memory actor.
+    pub async fn append(&self, events: Vec<Event>) -> anyhow::Result<std::ops::Range<u64>> {
+        Ok(self
+            .memory
+            .send(Append(events))
+            .await
+            .map_err(|_| anyhow::anyhow!("the memory actor stopped"))??)
+    }
+
+    /// Stops every actor and waits for their threads (ports are released, the store
+    /// is closed).
+    pub fn stop(self) {
+        let Actors {
+            memory,
+            similarity,
+            optimizer,
+            evaluator,
+            arbiters,
+        } = self;
+        drop((memory, similarity, optimizer, evaluator));
+        for a in &arbiters {
+            a.stop();
+        }
+        for a in arbiters {
+            let _ = a.join();
+        }
+    }
 }
 
 /// The most similar other part with finished runs, its distance, and its best sets.
-fn transfer_source(
-    store: &Store,
+async fn transfer_source(
+    actors: &Actors,
     part: &str,
-    comparer: &Comparer,
     count: usize,
 ) -> anyhow::Result<Option<(String, f32, Vec<TransferredPoint>)>> {
-    let (semantic, procedural) =
-        store.with_memories(|m| (m.semantic().clone(), m.procedural().clone()))?;
-    let Some(me) = semantic.object(part) else {
+    let procedural = actors
+        .read(|s| s.with_memories(|m| m.procedural().clone()))
+        .await?;
+    let candidates: Vec<String> = procedural
+        .objects()
+        .iter()
+        .filter(|(name, entries)| name.as_str() != part && !entries.is_empty())
+        .map(|(name, _)| name.clone())
+        .collect();
+    if candidates.is_empty() {
         return Ok(None);
-    };
-    // The semantic memory already holds each part's embedding by model id (recorded when
-    // the part was observed): use it, and embed only what has none.
-    let describe = |entry: &engram_store::SemanticEntry| -> anyhow::Result<Descriptor> {
-        match (comparer.method(), entry.embeddings.get(comparer.model_id())) {
-            (Method::PointNet, Some(stored)) => Ok(Descriptor::Vector(stored.vector.clone())),
-            _ => comparer.describe(&entry.cloud),
-        }
-    };
-    let mine = describe(me)?;
-    let mut best: Option<(String, f32)> = None;
-    for (name, entries) in procedural.objects() {
-        if name == part || entries.is_empty() {
-            continue;
-        }
-        let Some(other) = semantic.object(name).filter(|e| !e.cloud.is_empty()) else {
-            continue;
-        };
-        let d = comparer.distance(&mine, &describe(other)?);
-        if best.as_ref().is_none_or(|(_, bd)| d < *bd) {
-            best = Some((name.clone(), d));
-        }
     }
-    Ok(best.map(|(name, d)| {
+    let nearest = actors
+        .similarity
+        .send(Nearest {
+            object: part.to_string(),
+            among: Some(candidates),
+        })
+        .await
+        .map_err(|_| anyhow::anyhow!("the similarity actor stopped"))?
+        .map_err(|e| anyhow::anyhow!("finding the part most similar to {part}: {e}"))?;
+    Ok(nearest.map(|(name, d)| {
         let points = procedural
             .ranked(&name)
             .iter()
@@ -162,13 +245,33 @@ struct Row {
     from: Option<(String, f32)>,
     final_scores: Vec<f64>,
     seconds: f64,
+    timing: Timing,
 }
 
 /// Runs the life to its end (or to a clean stop on Ctrl-C).
-pub fn run(store: &Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitCode> {
+pub fn run(store: Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitCode> {
     let comparer = Comparer::new(args.method, &args.model)?;
-    let config = SimConfig::default();
-    let stop = runner::stop_flag();
+    let system = actix_rt::System::new();
+    let settings = OptimizerSettings {
+        trial_timeout: args.trial_timeout,
+        max_failures: 5,
+        stop: runner::stop_flag(),
+    };
+    let actors = system.block_on(async {
+        Actors::start(
+            store,
+            comparer,
+            args.local_evaluator,
+            args.listen_vision,
+            settings,
+        )
+    })?;
+    let result = system.block_on(live(&actors, args));
+    actors.stop();
+    result
+}
+
+async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::ExitCode> {
     let total_runs = args.parts.len() as u64 * u64::from(args.runs);
     let overall = indicatif::ProgressBar::with_draw_target(
         Some(total_runs),
@@ -178,19 +281,35 @@ pub fn run(store: &Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitC
         indicatif::ProgressStyle::with_template("life [{bar:30}] {pos}/{len} runs ({elapsed})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    let life_span = tracing::info_span!("life", parts = args.parts.len(), runs = args.runs);
+    let _life = life_span.enter();
     let mut rows = Vec::new();
     let life_start = Instant::now();
     for name in &args.parts {
         let part = engram_sim::parts::part(name)
             .with_context(|| format!("unknown part {name:?} (see `engram sim parts`)"))?;
-        ensure_observed(store, part, &comparer)?;
+        actors
+            .similarity
+            .send(Observe {
+                object: name.clone(),
+                cloud: part_cloud(part),
+                source: ObjectSource::Catalogue,
+            })
+            .await
+            .map_err(|_| anyhow::anyhow!("the similarity actor stopped"))?
+            .map_err(|e| anyhow::anyhow!("registering {name}: {e}"))?;
         for k in 0..args.runs {
-            let runs: Vec<(u64, bool)> = store.with_memories(|m| {
-                m.episodic()
-                    .runs_of(name)
-                    .map(|(id, r)| (id, r.finished_seq.is_some()))
-                    .collect()
-            })?;
+            let of = name.clone();
+            let runs: Vec<(u64, bool)> = actors
+                .read(move |s| {
+                    s.with_memories(|m| {
+                        m.episodic()
+                            .runs_of(&of)
+                            .map(|(id, r)| (id, r.finished_seq.is_some()))
+                            .collect()
+                    })
+                })
+                .await?;
             let finished = runs.iter().filter(|(_, f)| *f).count() as u32;
             if finished > k {
                 overall.inc(1);
@@ -199,7 +318,9 @@ pub fn run(store: &Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitC
             let t = Instant::now();
             let (started, trials, from) = match runs.iter().find(|(_, f)| !*f) {
                 Some((id, _)) => {
-                    let (started, trials) = runner::load_run(store, *id)?;
+                    let id = *id;
+                    let (started, trials) =
+                        actors.read(move |s| Ok(runner::load_run(s, id))).await??;
                     let from = started
                         .transferred
                         .first()
@@ -208,11 +329,13 @@ pub fn run(store: &Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitC
                 }
                 None => {
                     let source = if args.transfer {
-                        transfer_source(store, name, &comparer, args.transfer_count)?
+                        transfer_source(actors, name, args.transfer_count).await?
                     } else {
                         None
                     };
-                    let run = store.with_memories(|m| m.episodic().next_run_id())?;
+                    let run = actors
+                        .read(|s| s.with_memories(|m| m.episodic().next_run_id()))
+                        .await?;
                     let transferred = source.as_ref().map(|s| s.2.clone()).unwrap_or_default();
                     let started = RunStarted {
                         run,
@@ -221,53 +344,51 @@ pub fn run(store: &Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitC
                         budget: args.budget,
                         seed: Rng::derive(args.seed, run).next_u64(),
                         beta: 0.7,
-                        infill: InfillKind::Eqi,
+                        infill: args.infill,
                         kernel: KernelKind::Matern32,
                         direction: Direction::Maximize,
                         parallel: 1,
                         transferred,
                     };
                     BoConfig::from_run_started(&started)?;
-                    store.append(&Event::RunStarted(started.clone()))?;
+                    actors
+                        .append(vec![Event::RunStarted(started.clone())])
+                        .await?;
                     (started, Vec::new(), source.map(|s| (s.0, s.1)))
                 }
             };
-            let mut opt = Optimizer::resume(BoConfig::from_run_started(&started)?, &trials)?;
-            let bar = runner::progress(&started, opt.next_iteration());
-            let run_seed = started.seed;
-            let ending =
-                runner::drive(store, &started, &mut opt, 1, 5, &stop, &bar, &mut |batch| {
-                    batch
-                        .iter()
-                        .map(|p| {
-                            let t = Instant::now();
-                            let reply = match GraspParams::from_unit(&p.unit) {
-                                Err(e) => Reply::Failed(e.to_string()),
-                                Ok(params) => {
-                                    let e = evaluate(
-                                        part,
-                                        &params,
-                                        &config,
-                                        args.attempts,
-                                        Rng::derive(run_seed, u64::from(p.iteration)).next_u64(),
-                                    );
-                                    Reply::Score {
-                                        score: e.score,
-                                        attempts: e.attempts.len() as u32,
-                                        successes: e.successes,
-                                    }
-                                }
-                            };
-                            (reply, t.elapsed())
-                        })
-                        .collect::<Vec<(Reply, Duration)>>()
-                })?;
+            let run_span = tracing::info_span!("run", run = started.run, part = name.as_str());
+            let _run = run_span.enter();
+            let bar = runner::progress(&started, trials.len() as u32);
+            let progress_bar = bar.clone();
+            let report = actors
+                .optimizer
+                .send(Drive {
+                    started: started.clone(),
+                    trials,
+                    attempts: args.attempts as u32,
+                    progress: Box::new(move |done, status| {
+                        progress_bar.set_position(u64::from(done));
+                        progress_bar.set_message(status.to_string());
+                    }),
+                })
+                .await
+                .map_err(|_| anyhow::anyhow!("the optimizer actor stopped"))??;
             bar.finish_and_clear();
-            if ending != Ending::Finished {
-                eprintln!("life stopped during run {} on {name}; start the same command again to continue", started.run);
-                return Ok(std::process::ExitCode::from(130));
-            }
-            let finished = runner::finish(store, &started, &mut opt)?;
+            let finished = match report.ending {
+                RunEnding::Finished(f) => f,
+                RunEnding::Interrupted => {
+                    eprintln!("life stopped during run {} on {name}; start the same command again to continue", started.run);
+                    return Ok(std::process::ExitCode::from(130));
+                }
+                RunEnding::TooManyFailures(n) => {
+                    anyhow::bail!(
+                        "run {} on {name} stopped after {n} failed trials in a row (the last reason is in `engram memory episodic --run {}`); start the same command again to retry",
+                        started.run,
+                        started.run
+                    );
+                }
+            };
             overall.suspend(|| {
                 eprintln!(
                     "run {} on {name}: final mean {} % ± {}{}",
@@ -285,17 +406,20 @@ pub fn run(store: &Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitC
                 from,
                 final_scores: finished.final_scores,
                 seconds: t.elapsed().as_secs_f64(),
+                timing: report.timing,
             });
             overall.inc(1);
         }
     }
     overall.finish_and_clear();
-    summary(store, args, &rows, life_start.elapsed().as_secs_f64())?;
+    let procedural = actors
+        .read(|s| s.with_memories(|m| m.procedural().clone()))
+        .await?;
+    summary(&procedural, args, &rows, life_start.elapsed().as_secs_f64());
     Ok(std::process::ExitCode::SUCCESS)
 }
 
-fn summary(store: &Store, args: &LifeArgs, rows: &[Row], seconds: f64) -> anyhow::Result<()> {
-    let procedural = store.with_memories(|m| m.procedural().clone())?;
+fn summary(procedural: &ProceduralMemory, args: &LifeArgs, rows: &[Row], seconds: f64) {
     if args.json {
         let list: Vec<_> = rows
             .iter()
@@ -308,11 +432,15 @@ fn summary(store: &Store, args: &LifeArgs, rows: &[Row], seconds: f64) -> anyhow
                     "final_scores": r.final_scores,
                     "final_mean": r.final_scores.iter().sum::<f64>() / n,
                     "seconds": r.seconds,
+                    "robot_seconds": r.timing.robot_us.iter().sum::<u64>() as f64 / 1e6,
                 })
             })
             .collect();
-        println!("{}", json!({"runs": list, "seconds": seconds}));
-        return Ok(());
+        println!(
+            "{}",
+            json!({"runs": list, "seconds": seconds, "time": time_split(rows)})
+        );
+        return;
     }
     let mut t = Table::new(&[
         "part",
@@ -359,5 +487,51 @@ fn summary(store: &Store, args: &LifeArgs, rows: &[Row], seconds: f64) -> anyhow
         rows.len(),
         seconds
     );
-    Ok(())
+    let t = time_split(rows);
+    if t["trials"].as_u64().unwrap_or(0) > 0 {
+        println!(
+            "time per trial: robot {} s, model {} ms, orchestration {} µs (medians); robot share of all run time {} %",
+            num(t["robot_s_median"].as_f64(), 3),
+            num(t["model_ms_median"].as_f64(), 2),
+            num(t["orchestration_us_median"].as_f64(), 0),
+            num(t["robot_share_percent"].as_f64(), 1),
+        );
+    }
+}
+
+fn median(v: &mut [u64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_unstable();
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2] as f64
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) as f64 / 2.0
+    })
+}
+
+/// Where this life's trial time went: robot, model, orchestration.
+fn time_split(rows: &[Row]) -> serde_json::Value {
+    let all = |f: fn(&Timing) -> &Vec<u64>| -> Vec<u64> {
+        rows.iter()
+            .flat_map(|r| f(&r.timing).iter().copied())
+            .collect()
+    };
+    let (mut robot, mut model, mut over) = (
+        all(|t| &t.robot_us),
+        all(|t| &t.model_us),
+        all(|t| &t.overhead_us),
+    );
+    let run_seconds: f64 = rows.iter().map(|r| r.seconds).sum();
+    let robot_total = robot.iter().sum::<u64>() as f64 / 1e6;
+    json!({
+        "trials": robot.len(),
+        "robot_s_median": median(&mut robot).map(|v| v / 1e6),
+        "model_ms_median": median(&mut model).map(|v| v / 1e3),
+        "orchestration_us_median": median(&mut over),
+        "robot_seconds": robot_total,
+        "robot_share_percent": if run_seconds > 0.0 { Some(100.0 * robot_total / run_seconds) } else { None },
+    })
 }

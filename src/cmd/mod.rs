@@ -1,5 +1,6 @@
 //! One module per command family; each turns arguments into library calls and prints.
 
+pub mod actor;
 pub mod demo;
 pub mod life;
 pub mod log;

@@ -12,9 +12,9 @@ use engram_optimizer::bo::{BoConfig, Optimizer, Proposal};
 use engram_store::Store;
 use serde_json::json;
 
-use crate::blackbox::{split_command, BlackBox, Reply};
 use crate::runner::{self, Ending};
 use crate::table::{num, Table};
+use engram_robot::{split_command, BlackBox, Reply};
 
 /// Everything `engram optimize` was asked to do.
 #[derive(Debug, Clone)]

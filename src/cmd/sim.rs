@@ -184,6 +184,34 @@ pub fn eval(
     Ok(())
 }
 
+/// `engram sim cloud`: the part's surface sampled to `points` points, as ASCII PLY;
+/// with `partial`, the view a top-down camera gets of it in a random pose.
+pub fn cloud(
+    choice: &PartChoice,
+    points: usize,
+    partial: bool,
+    seed: u64,
+    out: &Path,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(points >= 16, "--points must be at least 16, got {points}");
+    let part = choice.resolve()?;
+    let mut rng = Rng::derive(seed, 7);
+    let mut cloud = part.mesh.sample_surface(points, &mut rng);
+    if partial {
+        let posed = engram_similarity::dataset::random_pose(&cloud, &mut rng);
+        cloud = engram_similarity::dataset::top_view(&posed, 32, 0.0005, &mut rng);
+    }
+    std::fs::write(out, engram_similarity::cloud::to_ply_ascii(&cloud))
+        .with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "wrote {} points of {} to {}",
+        cloud.len(),
+        part.name,
+        out.display()
+    );
+    Ok(())
+}
+
 /// `engram sim render`.
 pub fn render(
     choice: &PartChoice,

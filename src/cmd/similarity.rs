@@ -6,17 +6,15 @@ use std::time::Instant;
 use anyhow::Context;
 use engram_events::{cloud_digest, EmbeddingComputed, Event, ObjectObserved, ObjectSource};
 use engram_rng::Rng;
-use engram_similarity::baseline;
 use engram_similarity::cloud;
-use engram_similarity::fused::FastEmbedder;
 use engram_similarity::train::{self, ClassSampler, TrainConfig};
 use engram_store::Store;
 use serde_json::json;
 
 use crate::table::Table;
 
-/// Points every compared cloud is resampled to.
-pub const CLOUD_POINTS: usize = 1024;
+/// How clouds are compared (re-exported for the commands).
+pub use engram_similarity::compare::{Comparer, Descriptor, Method, CLOUD_POINTS};
 
 /// The model shipped with the repository.
 pub fn default_model() -> PathBuf {
@@ -153,100 +151,6 @@ pub fn finetune(
     Ok(())
 }
 
-/// How clouds are compared.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Method {
-    /// L2 distance between PointNet global features.
-    PointNet,
-    /// Chamfer distance between normalised clouds.
-    Chamfer,
-    /// L1 distance between D2 shape distributions.
-    D2,
-}
-
-/// A ready comparison: the model (for PointNet) and how to describe clouds.
-pub struct Comparer {
-    method: Method,
-    embedder: Option<FastEmbedder>,
-    model_id: String,
-}
-
-/// What a cloud is compared by.
-#[derive(Clone)]
-pub enum Descriptor {
-    /// An embedding or histogram.
-    Vector(Vec<f32>),
-    /// The normalised cloud itself.
-    Cloud(Vec<[f32; 3]>),
-}
-
-impl Comparer {
-    /// Loads the model when the method needs it.
-    pub fn new(method: Method, model: &Path) -> anyhow::Result<Comparer> {
-        let (embedder, model_id) = match method {
-            Method::PointNet => {
-                let m = train::load(model)
-                    .with_context(|| format!("loading PointNet weights {}", model.display()))?;
-                let bytes = std::fs::read(model)?;
-                let id = format!("pointnet-{:08x}", crc32_of(&bytes));
-                (Some(FastEmbedder::new(&m)?), id)
-            }
-            Method::Chamfer => (None, "chamfer".into()),
-            Method::D2 => (None, "d2".into()),
-        };
-        Ok(Comparer {
-            method,
-            embedder,
-            model_id,
-        })
-    }
-
-    /// The method.
-    pub fn method(&self) -> Method {
-        self.method
-    }
-
-    /// Identifier of the model (for `EmbeddingComputed` events).
-    pub fn model_id(&self) -> &str {
-        &self.model_id
-    }
-
-    /// Describes a raw cloud (validated, resampled, normalised).
-    pub fn describe(&self, raw: &[[f32; 3]]) -> anyhow::Result<Descriptor> {
-        let c = cloud::prepare(raw, CLOUD_POINTS, 0)?;
-        Ok(match (self.method, &self.embedder) {
-            (Method::PointNet, Some(e)) => Descriptor::Vector(e.embed(&c)),
-            (Method::D2, _) => Descriptor::Vector(baseline::d2_histogram(&c, 0)),
-            _ => Descriptor::Cloud(c),
-        })
-    }
-
-    /// Distance between two descriptors of this comparer.
-    pub fn distance(&self, a: &Descriptor, b: &Descriptor) -> f32 {
-        match (self.method, a, b) {
-            (Method::D2, Descriptor::Vector(x), Descriptor::Vector(y)) => baseline::l1(x, y),
-            (_, Descriptor::Vector(x), Descriptor::Vector(y)) => baseline::l2(x, y),
-            (_, Descriptor::Cloud(x), Descriptor::Cloud(y)) => baseline::chamfer(x, y),
-            _ => f32::INFINITY,
-        }
-    }
-}
-
-fn crc32_of(bytes: &[u8]) -> u32 {
-    let mut crc = !0u32;
-    for &b in bytes {
-        crc ^= u32::from(b);
-        for _ in 0..8 {
-            crc = if crc & 1 == 1 {
-                (crc >> 1) ^ 0xEDB8_8320
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    !crc
-}
-
 /// The canonical cloud of a catalogue part (seeded by its name).
 pub fn part_cloud(part: &engram_sim::parts::Part) -> Vec<[f32; 3]> {
     let seed = part
@@ -285,7 +189,7 @@ pub fn add(store: &Store, name: &str, file: &Path, comparer: &Comparer) -> anyho
         cloud: prepared.clone(),
     })];
     if let Descriptor::Vector(vector) = comparer.describe(&prepared)? {
-        if comparer.method == Method::PointNet {
+        if comparer.method() == Method::PointNet {
             events.push(Event::EmbeddingComputed(EmbeddingComputed {
                 object: name.to_string(),
                 model_id: comparer.model_id().to_string(),
@@ -321,7 +225,7 @@ pub fn query(
                 .describe(&c)
                 .map(|d| (n, comparer.distance(&q, &d)))
         })
-        .collect::<anyhow::Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
     ranked.truncate(top);
     if as_json {
@@ -349,7 +253,7 @@ pub fn matrix(store: &Store, comparer: &Comparer, as_json: bool) -> anyhow::Resu
     let descriptors: Vec<Descriptor> = known
         .iter()
         .map(|(_, c)| comparer.describe(c))
-        .collect::<anyhow::Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     let n = known.len();
     let d: Vec<Vec<f32>> = (0..n)
         .map(|i| {

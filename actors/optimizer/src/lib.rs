@@ -9,7 +9,8 @@
 //!
 //! [`bo::Optimizer`] is an ask/tell state machine whose state is a fold over the run's
 //! trial events: resuming an interrupted run is replaying its trials. It knows nothing
-//! of actors, processes or files.
+//! of actors, processes or files. [`record`] turns its steps into log events, and
+//! [`actor`] is the thin actor that drives a run over the bus.
 //!
 //! ```
 //! use engram_optimizer::bo::{BoConfig, Optimizer, Outcome};
@@ -30,4 +31,6 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod actor;
 pub mod bo;
+pub mod record;

@@ -232,7 +232,7 @@ pub fn finetune(
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(VarMap, PointNet, TrainReport), ModelError> {
-    let (varmap, _) = load_varmap(weights)?;
+    let (varmap, _) = load_varmap(&read(weights)?, &weights.display().to_string())?;
     // Replace the head: drop its tensors, build a head of the new width.
     {
         let mut data = varmap
@@ -271,13 +271,16 @@ pub fn save(varmap: &VarMap, path: &Path) -> Result<(), ModelError> {
     Ok(())
 }
 
-fn load_varmap(path: &Path) -> Result<(VarMap, usize), ModelError> {
-    let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
-        path: name.clone(),
+fn read(path: &Path) -> Result<Vec<u8>, ModelError> {
+    std::fs::read(path).map_err(|source| ModelError::Io {
+        path: path.display().to_string(),
         source,
-    })?;
-    let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
+    })
+}
+
+fn load_varmap(bytes: &[u8], name: &str) -> Result<(VarMap, usize), ModelError> {
+    let name = name.to_string();
+    let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).map_err(|e| {
         ModelError::Architecture {
             path: name.clone(),
             why: e.to_string(),
@@ -321,9 +324,16 @@ pub fn load(path: &Path) -> Result<PointNet, ModelError> {
     Ok(load_with_vars(path)?.1)
 }
 
+/// Like [`load`], from the file's bytes (`name` says where they came from in errors).
+pub fn load_bytes(bytes: &[u8], name: &str) -> Result<PointNet, ModelError> {
+    let (varmap, classes) = load_varmap(bytes, name)?;
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    Ok(PointNet::new(classes, vb)?)
+}
+
 /// Like [`load`], also returning the variables (to train further or save again).
 pub fn load_with_vars(path: &Path) -> Result<(VarMap, PointNet), ModelError> {
-    let (varmap, classes) = load_varmap(path)?;
+    let (varmap, classes) = load_varmap(&read(path)?, &path.display().to_string())?;
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
     let model = PointNet::new(classes, vb)?;
     Ok((varmap, model))

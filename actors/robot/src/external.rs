@@ -48,12 +48,23 @@ impl Drop for Running {
     }
 }
 
+/// A command line that cannot be run.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CommandError {
+    /// Quotes do not balance.
+    #[error("cannot parse evaluator command {0:?} (unbalanced quotes?)")]
+    Unparsable(String),
+    /// Nothing to run.
+    #[error("the evaluator command is empty")]
+    Empty,
+}
+
 /// Splits a command line as a POSIX shell would (quotes, escapes), without a shell.
-pub fn split_command(command: &str) -> anyhow::Result<Vec<String>> {
-    let argv = shlex::split(command).ok_or_else(|| {
-        anyhow::anyhow!("cannot parse evaluator command {command:?} (unbalanced quotes?)")
-    })?;
-    anyhow::ensure!(!argv.is_empty(), "the evaluator command is empty");
+pub fn split_command(command: &str) -> Result<Vec<String>, CommandError> {
+    let argv = shlex::split(command).ok_or_else(|| CommandError::Unparsable(command.into()))?;
+    if argv.is_empty() {
+        return Err(CommandError::Empty);
+    }
     Ok(argv)
 }
 

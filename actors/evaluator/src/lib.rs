@@ -1,0 +1,198 @@
+//! The evaluator actor: listens on `engram/trial/request`, has the robot grasp K times
+//! with the requested parameters, and publishes the score on `engram/trial/result`.
+//!
+//! It can run in the process of `engram life` or alone (`engram actor evaluator`, e.g.
+//! on the robot's own computer); the optimizer finds it through the bus either way.
+//! A request that does not make sense (wrong dimension, values outside [0, 1], an
+//! unreadable object name) is answered with a failed result naming the problem.
+
+use std::time::Instant;
+
+use actix::prelude::*;
+use engram_bus::payload::MAX_PARAMS;
+use engram_bus::{Bus, BusError, Publisher, Subscription, Text, Topic, TrialRequest, TrialResult};
+use engram_events::ParamSpace;
+use engram_robot::{Grasp, Grasped, Reply, RobotActor};
+
+/// The evaluator actor.
+pub struct EvaluatorActor {
+    robot: Addr<RobotActor>,
+    space: ParamSpace,
+    // Dropped in this order: the subscription thread, the publisher, its node.
+    _requests: Option<Subscription>,
+    results: Option<(Publisher<TrialResult>, Bus)>,
+}
+
+impl EvaluatorActor {
+    fn publish(&self, result: TrialResult) {
+        match &self.results {
+            Some((p, _)) => {
+                if let Err(e) = p.send(result) {
+                    tracing::error!("publishing the result of trial {}: {e}", result.iteration);
+                }
+            }
+            None => tracing::error!("no publisher for trial results"),
+        }
+    }
+}
+
+/// A request taken from the bus.
+#[derive(Debug, Clone, Copy, Message)]
+#[rtype(result = "()")]
+pub struct Trial(pub TrialRequest);
+
+/// Checks a request from shared memory; on success, the grasp job it asks for.
+pub fn to_grasp(r: &TrialRequest, space: &ParamSpace) -> Result<Grasp, String> {
+    let object = r
+        .object
+        .get()
+        .filter(|s| !s.is_empty())
+        .ok_or("the request's object name is empty or not UTF-8")?;
+    let dim = r.dim as usize;
+    if dim != space.params.len() || dim > MAX_PARAMS {
+        return Err(format!(
+            "the request has {dim} parameters; this evaluator's space has {}",
+            space.params.len()
+        ));
+    }
+    let unit = &r.unit_params[..dim];
+    if let Some((i, u)) = unit
+        .iter()
+        .enumerate()
+        .find(|(_, u)| !(u.is_finite() && (0.0..=1.0).contains(*u)))
+    {
+        return Err(format!(
+            "parameter {} ({}) is {u}, outside [0, 1]",
+            i, space.params[i].name
+        ));
+    }
+    if r.attempts == 0 {
+        return Err("the request asks for 0 attempts".into());
+    }
+    Ok(Grasp {
+        object: object.to_string(),
+        trial: r.iteration,
+        unit_params: unit.to_vec(),
+        params: space.to_physical(unit),
+        attempts: r.attempts,
+        seed: r.seed,
+    })
+}
+
+fn failed(r: &TrialRequest, why: &str, wall_us: u64) -> TrialResult {
+    TrialResult {
+        request: r.request,
+        run: r.run,
+        iteration: r.iteration,
+        status: TrialResult::FAILED,
+        failure: Text::new(why),
+        wall_us,
+        ..TrialResult::default()
+    }
+}
+
+impl Actor for EvaluatorActor {
+    type Context = Context<Self>;
+}
+
+impl Handler<Trial> for EvaluatorActor {
+    type Result = ResponseActFuture<Self, ()>;
+
+    fn handle(&mut self, Trial(r): Trial, _ctx: &mut Self::Context) -> Self::Result {
+        let t = Instant::now();
+        let span = tracing::info_span!("trial", run = r.run, iteration = r.iteration);
+        let grasp = match to_grasp(&r, &self.space) {
+            Ok(g) => g,
+            Err(why) => {
+                tracing::warn!(parent: &span, "refused request: {why}");
+                self.publish(failed(&r, &why, t.elapsed().as_micros() as u64));
+                return Box::pin(actix::fut::ready(()));
+            }
+        };
+        Box::pin(self.robot.send(grasp).into_actor(self).map(move |res, act, _| {
+            let wall_us = t.elapsed().as_micros() as u64;
+            let result = match res {
+                Ok(Grasped { reply, robot_time }) => match reply {
+                    Reply::Score {
+                        score,
+                        attempts,
+                        successes,
+                    } => TrialResult {
+                        request: r.request,
+                        run: r.run,
+                        iteration: r.iteration,
+                        status: TrialResult::OK,
+                        score,
+                        attempts,
+                        successes,
+                        wall_us,
+                        robot_us: robot_time.as_micros() as u64,
+                        failure: Text::default(),
+                    },
+                    Reply::Failed(why) => TrialResult {
+                        robot_us: robot_time.as_micros() as u64,
+                        ..failed(&r, &why, wall_us)
+                    },
+                },
+                Err(e) => failed(&r, &format!("the robot is gone: {e}"), wall_us),
+            };
+            tracing::debug!(parent: &span, score = result.score, status = result.status, "evaluated");
+            act.publish(result);
+        }))
+    }
+}
+
+/// Starts a robot with `backend` on a thread of its own and an evaluator driving it on
+/// `arbiter`;
+/// `node_name` names the evaluator on the bus. Returns once it is listening.
+pub fn start(
+    backend: engram_robot::Backend,
+    space: ParamSpace,
+    node_name: &str,
+    arbiter: &ArbiterHandle,
+) -> Result<Addr<EvaluatorActor>, BusError> {
+    let robot = engram_robot::start(backend);
+    let name = node_name.to_string();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let addr = EvaluatorActor::start_in_arbiter(arbiter, move |ctx| {
+        // The ports are made here, on the actor's thread.
+        let ports = Bus::join(&name).and_then(|bus| {
+            let p = bus.publisher::<TrialResult>(Topic::TrialResult)?;
+            let sub = engram_bus::subscribe(
+                &format!("{name}-requests"),
+                Topic::TrialRequest,
+                ctx.address().recipient(),
+                |r: &TrialRequest| Some(Trial(*r)),
+            )?;
+            Ok((p, bus, sub))
+        });
+        let (requests, results) = match ports {
+            Ok((p, bus, sub)) => {
+                let _ = ready_tx.send(Ok(()));
+                (Some(sub), Some((p, bus)))
+            }
+            Err(e) => {
+                let _ = ready_tx.send(Err(e));
+                ctx.stop();
+                (None, None)
+            }
+        };
+        EvaluatorActor {
+            robot,
+            space,
+            _requests: requests,
+            results,
+        }
+    });
+    match ready_rx.recv() {
+        Ok(Ok(())) => {
+            tracing::info!(
+                "evaluator {node_name} is listening on {}",
+                Topic::TrialRequest.service()
+            );
+            Ok(addr)
+        }
+        Ok(Err(e)) => Err(e),
+        Err(_) => Err(BusError::Thread(Topic::TrialRequest.service().into())),
+    }
+}

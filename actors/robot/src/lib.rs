@@ -1,0 +1,138 @@
+//! The robot actor: turns "grasp with these parameters, K times" into outcomes.
+//!
+//! Two backends behind one message ([`Grasp`]): the simulated bin-picking cell
+//! ([`Backend::Sim`], one tracing span per attempt) and an external process
+//! ([`Backend::External`]) speaking the JSON-lines protocol of `engram optimize`, so a
+//! real robot or another simulator can take the cell's place. The robot is a
+//! `SyncActor` on its own thread: physics never blocks an arbiter.
+
+pub mod external;
+
+use std::time::{Duration, Instant};
+
+use actix::prelude::*;
+use engram_sim::eval::{summarise, Session, SimConfig};
+use engram_sim::gripper::Outcome;
+use engram_sim::pipeline::GraspParams;
+
+pub use external::{split_command, BlackBox, CommandError, Reply};
+
+/// Where grasps are carried out.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Backend {
+    /// The simulated cell.
+    Sim(SimConfig),
+    /// A child process (JSON lines on stdin/stdout), restarted after a failure.
+    External {
+        /// The command and its arguments.
+        argv: Vec<String>,
+        /// How long one evaluation may take.
+        timeout: Duration,
+    },
+}
+
+enum Worker {
+    Sim(SimConfig),
+    External(BlackBox),
+}
+
+/// The robot actor.
+pub struct RobotActor {
+    worker: Worker,
+}
+
+impl RobotActor {
+    /// A robot using `backend`.
+    pub fn new(backend: &Backend) -> RobotActor {
+        let worker = match backend {
+            Backend::Sim(c) => Worker::Sim(c.clone()),
+            Backend::External { argv, timeout } => {
+                Worker::External(BlackBox::new(argv.clone(), *timeout))
+            }
+        };
+        RobotActor { worker }
+    }
+}
+
+impl Actor for RobotActor {
+    type Context = SyncContext<Self>;
+}
+
+/// Grasp `object` `attempts` times with one parameter set.
+#[derive(Debug, Clone, Message)]
+#[rtype(result = "Grasped")]
+pub struct Grasp {
+    /// The object in the bin (a catalogue part for the sim backend).
+    pub object: String,
+    /// The run's iteration (the external protocol's trial number).
+    pub trial: u32,
+    /// The parameters, scaled to [0, 1].
+    pub unit_params: Vec<f64>,
+    /// The parameters in physical units (what an external process is sent).
+    pub params: Vec<f64>,
+    /// Grasp attempts.
+    pub attempts: u32,
+    /// Seed of the heap and camera.
+    pub seed: u64,
+}
+
+/// What the robot did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grasped {
+    /// The score, or why there is none.
+    pub reply: Reply,
+    /// The robot's own working time.
+    pub robot_time: Duration,
+}
+
+fn sim_grasp(config: &SimConfig, g: &Grasp) -> Reply {
+    let Some(part) = engram_sim::parts::part(&g.object) else {
+        return Reply::Failed(format!(
+            "the simulated cell has no part {:?} (see `engram sim parts`)",
+            g.object
+        ));
+    };
+    let params = match GraspParams::from_unit(&g.unit_params) {
+        Ok(p) => p,
+        Err(e) => return Reply::Failed(e.to_string()),
+    };
+    let mut session = Session::new(part, config, g.seed);
+    let mut attempts = Vec::with_capacity(g.attempts as usize);
+    for k in 0..g.attempts {
+        let span = tracing::debug_span!("attempt", k, outcome = tracing::field::Empty);
+        let _enter = span.enter();
+        let a = session.attempt(&params);
+        span.record("outcome", a.outcome.name());
+        if let Outcome::NoGrasp(why) = &a.outcome {
+            tracing::trace!(why = why.as_str(), "no grasp");
+        }
+        attempts.push(a);
+    }
+    let e = summarise(attempts, session.steps);
+    Reply::Score {
+        score: e.score,
+        attempts: e.attempts.len() as u32,
+        successes: e.successes,
+    }
+}
+
+impl Handler<Grasp> for RobotActor {
+    type Result = MessageResult<Grasp>;
+
+    fn handle(&mut self, g: Grasp, _ctx: &mut Self::Context) -> Self::Result {
+        let t = Instant::now();
+        let reply = match &mut self.worker {
+            Worker::Sim(config) => sim_grasp(config, &g),
+            Worker::External(bb) => bb.evaluate(g.trial, &g.params),
+        };
+        MessageResult(Grasped {
+            reply,
+            robot_time: t.elapsed(),
+        })
+    }
+}
+
+/// Starts the robot on a thread of its own.
+pub fn start(backend: Backend) -> Addr<RobotActor> {
+    SyncArbiter::start(1, move || RobotActor::new(&backend))
+}
