@@ -134,6 +134,29 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's experiments on the simulated cell (each resumable, like `life`).
+    Experiment {
+        /// Which experiment.
+        which: ExperimentArg,
+        /// Minutes-long versions: fewer runs, budget 6,4,2, 4 grasps per evaluation.
+        #[arg(long)]
+        quick: bool,
+        /// Runs per part and arm (default: 3, or 1 with --quick).
+        #[arg(long)]
+        runs: Option<u32>,
+        /// Seed of the experiment.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where experiment 3 writes its table (markdown).
+        #[arg(long, value_name = "DIR", default_value = "report")]
+        out: PathBuf,
+    },
+    /// The paper's figures and tables from the log: PNG and SVG figures, markdown tables.
+    Report {
+        /// Output directory.
+        #[arg(long, value_name = "DIR", default_value = "report")]
+        out: PathBuf,
+    },
     /// Run one actor in its own process; the others find it through the bus.
     #[command(subcommand)]
     Actor(ActorCommand),
@@ -297,6 +320,21 @@ enum VisionCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// The experiments of the paper (and one beyond it).
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ExperimentArg {
+    /// Experiment 1: cold start on A, B, C1, C2, D, D′ (hex-nut, l-bracket, peg, peg-xl,
+    /// bracket, bracket-vhacd).
+    Cold,
+    /// Experiment 2: A, B, C1, D again, each with transfer from its most similar part
+    /// (runs experiment 1 first if needed).
+    Transfer,
+    /// Experiment 3: the expert's generic parameters against the optimised ones.
+    Expert,
+    /// EQI against EI, and transferring 0/1/3/5 sets, on C1 from C2.
+    Ablation,
 }
 
 /// Where trials are evaluated.
@@ -672,11 +710,27 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     .map(|s| s.to_string())
                     .collect()
             };
+            let infill = match infill {
+                LifeInfillArg::Eqi => engram_events::InfillKind::Eqi,
+                LifeInfillArg::Ei => engram_events::InfillKind::Ei,
+            };
+            let transfer_count = match transfer {
+                TransferArg::Nearest => transfer_count,
+                TransferArg::Off => 0,
+            };
+            let steps = parts
+                .unwrap_or(default_parts)
+                .into_iter()
+                .map(|part| cmd::life::Step {
+                    part,
+                    runs,
+                    transfer_count,
+                    infill,
+                })
+                .collect();
             let args = cmd::life::LifeArgs {
-                parts: parts.unwrap_or(default_parts),
-                runs,
-                transfer: matches!(transfer, TransferArg::Nearest),
-                transfer_count,
+                steps,
+                by_arm: false,
                 budget: budget.unwrap_or(if quick {
                     engram_events::Budget {
                         init: 8,
@@ -691,15 +745,30 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 method: method_of(compare.method),
                 model: compare.model.unwrap_or_else(cmd::similarity::default_model),
                 json,
-                infill: match infill {
-                    LifeInfillArg::Eqi => engram_events::InfillKind::Eqi,
-                    LifeInfillArg::Ei => engram_events::InfillKind::Ei,
-                },
                 local_evaluator: matches!(evaluator, EvaluatorArg::Local),
                 listen_vision: vision,
                 trial_timeout,
             };
             cmd::life::run(cmd::open(&data)?, &args)
+        }
+        Command::Experiment {
+            which,
+            quick,
+            runs,
+            seed,
+            out,
+        } => {
+            let which = match which {
+                ExperimentArg::Cold => cmd::experiment::Which::Cold,
+                ExperimentArg::Transfer => cmd::experiment::Which::Transfer,
+                ExperimentArg::Expert => cmd::experiment::Which::Expert,
+                ExperimentArg::Ablation => cmd::experiment::Which::Ablation,
+            };
+            cmd::experiment::run(cmd::open(&data)?, which, quick, runs, seed, &out)
+        }
+        Command::Report { out } => {
+            cmd::report::run(&cmd::open(&data)?, &out)?;
+            Ok(ExitCode::SUCCESS)
         }
         Command::Actor(ActorCommand::Evaluator {
             external,

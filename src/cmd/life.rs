@@ -35,16 +35,26 @@ use super::similarity::{part_cloud, Comparer, Method};
 use crate::runner;
 use crate::table::{num, Table};
 
+/// One step of a life: this many runs of one part, learned this way.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// The part.
+    pub part: String,
+    /// Runs wanted.
+    pub runs: u32,
+    /// Parameter sets transferred from the most similar known part (0: cold start).
+    pub transfer_count: usize,
+    /// Infill criterion.
+    pub infill: InfillKind,
+}
+
 /// What `engram life` was asked to do.
 pub struct LifeArgs {
-    /// Parts in the order the robot meets them.
-    pub parts: Vec<String>,
-    /// Runs per part.
-    pub runs: u32,
-    /// Whether to transfer from the most similar known part.
-    pub transfer: bool,
-    /// How many parameter sets to transfer.
-    pub transfer_count: usize,
+    /// The steps, in the order the robot meets them.
+    pub steps: Vec<Step>,
+    /// Count a step's runs by its arm (same infill, same number of transferred points),
+    /// not by part alone: what experiments that learn one part several ways need.
+    pub by_arm: bool,
     /// Budget split.
     pub budget: Budget,
     /// Grasp attempts per evaluation.
@@ -57,8 +67,6 @@ pub struct LifeArgs {
     pub model: std::path::PathBuf,
     /// Print the summary as JSON.
     pub json: bool,
-    /// Infill criterion.
-    pub infill: InfillKind,
     /// Run an evaluator (and the simulated robot) in this process; otherwise one must
     /// be running elsewhere (`engram actor evaluator`).
     pub local_evaluator: bool,
@@ -196,6 +204,38 @@ impl Actors {
     }
 }
 
+/// The runs of `part` (of one arm when `arm` is given): (run, finished).
+fn runs_of_step(
+    store: &Store,
+    part: &str,
+    arm: Option<&Step>,
+) -> Result<Vec<(u64, bool)>, engram_store::StoreError> {
+    let runs: Vec<(u64, bool, Option<u64>)> = store.with_memories(|m| {
+        m.episodic()
+            .runs_of(part)
+            .map(|(id, r)| (id, r.finished_seq.is_some(), r.started_seq))
+            .collect()
+    })?;
+    let mut out = Vec::new();
+    for (id, finished, started) in runs {
+        if let Some(arm) = arm {
+            let Some(Event::RunStarted(s)) = started
+                .map(|seq| store.get(seq))
+                .transpose()?
+                .flatten()
+                .map(|r| r.event)
+            else {
+                continue;
+            };
+            if s.infill != arm.infill || s.transferred.len() != arm.transfer_count {
+                continue;
+            }
+        }
+        out.push((id, finished));
+    }
+    Ok(out)
+}
+
 /// The most similar other part with finished runs, its distance, and its best sets.
 async fn transfer_source(
     actors: &Actors,
@@ -205,10 +245,15 @@ async fn transfer_source(
     let procedural = actors
         .read(|s| s.with_memories(|m| m.procedural().clone()))
         .await?;
+    // Only parts tuned in this parameter space can lend their parameters (a log may also
+    // hold runs of other black boxes, e.g. `engram optimize` or `engram demo`).
+    let dim = grasp_space().params.len();
     let candidates: Vec<String> = procedural
         .objects()
         .iter()
-        .filter(|(name, entries)| name.as_str() != part && !entries.is_empty())
+        .filter(|(name, entries)| {
+            name.as_str() != part && entries.iter().any(|e| e.best_unit_params.len() == dim)
+        })
         .map(|(name, _)| name.clone())
         .collect();
     if candidates.is_empty() {
@@ -227,6 +272,7 @@ async fn transfer_source(
         let points = procedural
             .ranked(&name)
             .iter()
+            .filter(|e| e.best_unit_params.len() == dim)
             .take(count)
             .map(|e| TransferredPoint {
                 from_object: name.clone(),
@@ -272,7 +318,7 @@ pub fn run(store: Store, args: &LifeArgs) -> anyhow::Result<std::process::ExitCo
 }
 
 async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::ExitCode> {
-    let total_runs = args.parts.len() as u64 * u64::from(args.runs);
+    let total_runs: u64 = args.steps.iter().map(|s| u64::from(s.runs)).sum();
     let overall = indicatif::ProgressBar::with_draw_target(
         Some(total_runs),
         indicatif::ProgressDrawTarget::stderr(),
@@ -281,11 +327,12 @@ async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::
         indicatif::ProgressStyle::with_template("life [{bar:30}] {pos}/{len} runs ({elapsed})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let life_span = tracing::info_span!("life", parts = args.parts.len(), runs = args.runs);
+    let life_span = tracing::info_span!("life", steps = args.steps.len(), runs = total_runs);
     let _life = life_span.enter();
     let mut rows = Vec::new();
     let life_start = Instant::now();
-    for name in &args.parts {
+    for step in &args.steps {
+        let name = &step.part;
         let part = engram_sim::parts::part(name)
             .with_context(|| format!("unknown part {name:?} (see `engram sim parts`)"))?;
         actors
@@ -298,17 +345,10 @@ async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::
             .await
             .map_err(|_| anyhow::anyhow!("the similarity actor stopped"))?
             .map_err(|e| anyhow::anyhow!("registering {name}: {e}"))?;
-        for k in 0..args.runs {
-            let of = name.clone();
+        for k in 0..step.runs {
+            let (of, arm, by_arm) = (name.clone(), step.clone(), args.by_arm);
             let runs: Vec<(u64, bool)> = actors
-                .read(move |s| {
-                    s.with_memories(|m| {
-                        m.episodic()
-                            .runs_of(&of)
-                            .map(|(id, r)| (id, r.finished_seq.is_some()))
-                            .collect()
-                    })
-                })
+                .read(move |s| runs_of_step(s, &of, by_arm.then_some(&arm)))
                 .await?;
             let finished = runs.iter().filter(|(_, f)| *f).count() as u32;
             if finished > k {
@@ -328,8 +368,8 @@ async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::
                     (started, trials, from)
                 }
                 None => {
-                    let source = if args.transfer {
-                        transfer_source(actors, name, args.transfer_count).await?
+                    let source = if step.transfer_count > 0 {
+                        transfer_source(actors, name, step.transfer_count).await?
                     } else {
                         None
                     };
@@ -344,7 +384,7 @@ async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::
                         budget: args.budget,
                         seed: Rng::derive(args.seed, run).next_u64(),
                         beta: 0.7,
-                        infill: args.infill,
+                        infill: step.infill,
                         kernel: KernelKind::Matern32,
                         direction: Direction::Maximize,
                         parallel: 1,
@@ -449,7 +489,13 @@ fn summary(procedural: &ProceduralMemory, args: &LifeArgs, rows: &[Row], seconds
         "mean of runs",
         "transfer from (this life)",
     ]);
-    for name in &args.parts {
+    let mut parts: Vec<&String> = Vec::new();
+    for s in &args.steps {
+        if !parts.contains(&&s.part) {
+            parts.push(&s.part);
+        }
+    }
+    for name in parts {
         let entries = procedural.ranked(name);
         let mean = if entries.is_empty() {
             None

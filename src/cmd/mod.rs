@@ -2,10 +2,12 @@
 
 pub mod actor;
 pub mod demo;
+pub mod experiment;
 pub mod life;
 pub mod log;
 pub mod memory;
 pub mod optimize;
+pub mod report;
 pub mod sim;
 pub mod similarity;
 

@@ -1,0 +1,11 @@
+//! The report of a log: the paper's figures and tables, from the event log alone.
+//!
+//! [`analysis`] folds the events into runs and computes the paper's statistics (the
+//! running max of the third quartile per phase, Table III, trials to 90 %, costs);
+//! [`plot`] draws the figures (SVG and PNG); [`tables`] writes the markdown. Pure: the
+//! caller reads the log and writes the files.
+#![deny(missing_docs)]
+
+pub mod analysis;
+pub mod plot;
+pub mod tables;

@@ -1,0 +1,229 @@
+//! `engram experiment`: the paper's experiments on the simulated cell.
+//!
+//! Experiments 1, 2 and the ablation are lives with a plan of steps (part, runs, how
+//! learned), counted per arm, so each is resumable and they can share one data
+//! directory: experiment 2 builds on experiment 1's runs. Experiment 3 scores the
+//! expert's generic parameters and the optimised ones on the same fresh heaps.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use engram_events::{Budget, InfillKind};
+use engram_rng::Rng;
+use engram_sim::eval::{evaluate, SimConfig};
+use engram_sim::pipeline::GraspParams;
+use engram_store::Store;
+
+use super::life::{self, LifeArgs, Step};
+use super::similarity::{default_model, Method};
+use crate::table::{num, Table};
+
+/// Which experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Which {
+    /// Cold start on the paper's six objects.
+    Cold,
+    /// Transfer from the most similar part, after experiment 1.
+    Transfer,
+    /// The expert's parameters against the optimised ones.
+    Expert,
+    /// EQI vs EI; 0/1/3/5 transferred sets.
+    Ablation,
+}
+
+/// The paper's objects in the simulated catalogue: A, B, C1, C2, D, D′.
+pub const PAPER_PARTS: [(&str, &str); 6] = [
+    ("A", "hex-nut"),
+    ("B", "l-bracket"),
+    ("C1", "peg"),
+    ("C2", "peg-xl"),
+    ("D", "bracket"),
+    ("D'", "bracket-vhacd"),
+];
+
+/// The parts learned again with transfer in experiment 2 (A, B, C1, D).
+const TRANSFER_PARTS: [&str; 4] = ["hex-nut", "l-bracket", "peg", "bracket"];
+
+/// A person's generic setting of the pipeline, read off its documentation
+/// (`engram sim params`): moderate smoothing, a 2 cm top band, 20° friction cone,
+/// fingers 1 cm below the top with 8 mm margin and 15 mm clearance.
+pub const EXPERT: [f64; 9] = [0.005, 1.0, 0.02, 40.0, 20.0, 0.01, 0.008, 0.015, 0.5];
+
+fn step(part: &str, runs: u32, transfer_count: usize, infill: InfillKind) -> Step {
+    Step {
+        part: part.into(),
+        runs,
+        transfer_count,
+        infill,
+    }
+}
+
+fn cold(runs: u32) -> Vec<Step> {
+    PAPER_PARTS
+        .iter()
+        .map(|(_, p)| step(p, runs, 0, InfillKind::Eqi))
+        .collect()
+}
+
+/// The plan of an experiment that is a life.
+pub fn plan(which: Which, runs: u32) -> Vec<Step> {
+    match which {
+        Which::Cold => cold(runs),
+        Which::Transfer => {
+            let mut s = cold(runs);
+            // Three sets, or as many as the sources have runs.
+            let count = 3.min(runs as usize);
+            s.extend(
+                TRANSFER_PARTS
+                    .iter()
+                    .map(|p| step(p, runs, count, InfillKind::Eqi)),
+            );
+            s
+        }
+        Which::Ablation => {
+            // C2 first, with enough runs for 5 transferred sets; then C1 every way.
+            let mut s = vec![step("peg-xl", runs.max(5), 0, InfillKind::Eqi)];
+            for count in [0, 1, 3, 5] {
+                s.push(step("peg", runs, count, InfillKind::Eqi));
+            }
+            s.push(step("peg", runs, 0, InfillKind::Ei));
+            s
+        }
+        Which::Expert => Vec::new(),
+    }
+}
+
+/// Runs an experiment.
+pub fn run(
+    store: Store,
+    which: Which,
+    quick: bool,
+    runs: Option<u32>,
+    seed: u64,
+    out: &Path,
+) -> anyhow::Result<ExitCode> {
+    let runs = runs.unwrap_or(if quick { 1 } else { 3 });
+    let (budget, attempts) = if quick {
+        (
+            Budget {
+                init: 6,
+                infill: 4,
+                final_evals: 2,
+            },
+            4,
+        )
+    } else {
+        (Budget::PAPER, 15)
+    };
+    if which == Which::Expert {
+        return expert(&store, if quick { 3 } else { 12 }, attempts, out);
+    }
+    let args = LifeArgs {
+        steps: plan(which, runs),
+        by_arm: true,
+        budget,
+        attempts,
+        seed,
+        method: Method::PointNet,
+        model: default_model(),
+        json: false,
+        local_evaluator: true,
+        listen_vision: false,
+        trial_timeout: Duration::from_secs(600),
+    };
+    life::run(store, &args)
+}
+
+fn scores(
+    part: &engram_sim::parts::Part,
+    params: &GraspParams,
+    heaps: usize,
+    attempts: usize,
+) -> Vec<f64> {
+    let config = SimConfig::default();
+    (0..heaps)
+        .map(|h| {
+            evaluate(
+                part,
+                params,
+                &config,
+                attempts,
+                Rng::derive(0xE4, h as u64).next_u64(),
+            )
+            .score
+        })
+        .collect()
+}
+
+/// Experiment 3 (the paper's Table IV): per part with finished runs, the expert's
+/// parameters and the best optimised ones, each scored on the same `heaps` fresh heaps.
+fn expert(store: &Store, heaps: usize, attempts: usize, out: &Path) -> anyhow::Result<ExitCode> {
+    let procedural = store.with_memories(|m| m.procedural().clone())?;
+    let expert = GraspParams::from_physical(&EXPERT).context("the expert set is out of range")?;
+    let mut t = Table::new(&[
+        "part",
+        "expert (mean ± sd)",
+        "optimised (mean ± sd)",
+        "from run",
+    ]);
+    let mut md = format!(
+        "| part | expert, % success (mean ± sd over {heaps} heaps × {attempts} grasps) | optimised, % success | from run |\n|---|---|---|---|\n"
+    );
+    let mut any = false;
+    for (_, name) in PAPER_PARTS {
+        let Some(best) = procedural.ranked(name).first().cloned() else {
+            continue;
+        };
+        let part = engram_sim::parts::part(name).context("a paper part is missing")?;
+        let optimised = GraspParams::from_unit(&best.best_unit_params)?;
+        let e = scores(part, &expert, heaps, attempts);
+        let o = scores(part, &optimised, heaps, attempts);
+        let ms = |v: &[f64]| {
+            engram_report::analysis::summary(v).map_or("-".to_string(), |s| {
+                format!("{} ± {}", num(Some(s.mean), 1), num(Some(s.sd), 1))
+            })
+        };
+        t.row(vec![name.into(), ms(&e), ms(&o), best.run.to_string()]);
+        md.push_str(&format!(
+            "| {name} | {} | {} | {} |\n",
+            ms(&e),
+            ms(&o),
+            best.run
+        ));
+        any = true;
+    }
+    anyhow::ensure!(
+        any,
+        "no part of the paper has a finished run yet: run `engram experiment cold` first"
+    );
+    print!("{}", t.render());
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let file = out.join("table_iv_expert.md");
+    std::fs::write(&file, md).with_context(|| format!("writing {}", file.display()))?;
+    println!("wrote {}", file.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn experiment_two_learns_after_experiment_one_and_transfers_what_the_sources_have() {
+        let p = plan(Which::Transfer, 3);
+        assert_eq!(p.len(), 10);
+        assert!(p[..6].iter().all(|s| s.transfer_count == 0));
+        assert_eq!(p[6].part, "hex-nut");
+        assert!(p[6..].iter().all(|s| s.transfer_count == 3));
+        let quick = plan(Which::Transfer, 1);
+        assert!(quick[6..].iter().all(|s| s.transfer_count == 1));
+        let ablation = plan(Which::Ablation, 2);
+        assert_eq!((ablation[0].part.as_str(), ablation[0].runs), ("peg-xl", 5));
+        let counts: Vec<usize> = ablation[1..5].iter().map(|s| s.transfer_count).collect();
+        assert_eq!(counts, [0, 1, 3, 5]);
+        assert_eq!(ablation[5].infill, InfillKind::Ei);
+        assert!(GraspParams::from_physical(&EXPERT).is_ok());
+    }
+}

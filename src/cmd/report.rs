@@ -1,0 +1,160 @@
+//! `engram report`: the paper's figures and tables from the log alone.
+
+use std::path::Path;
+
+use anyhow::Context;
+use engram_events::Event;
+use engram_report::analysis::{self, LogFacts, RunRecord, STEPS};
+use engram_report::plot::{self, Figure, Panel, Series};
+use engram_report::tables;
+use engram_store::Store;
+
+const SPAN: f64 = 0.75;
+
+fn series(label: &str, runs: &[&RunRecord], phases: &[engram_events::Phase]) -> Series {
+    let curves: Vec<Vec<f64>> = runs
+        .iter()
+        .map(|r| analysis::max_q3_curve(&r.scores_in(phases)))
+        .collect();
+    let points = analysis::mean_curve(&curves);
+    Series {
+        label: format!("{label} ({} runs)", runs.len()),
+        smooth: analysis::loess(&points, SPAN),
+        points,
+    }
+}
+
+fn curves(title: &str, groups: &[(String, Vec<&RunRecord>)]) -> Figure {
+    Figure::Curves {
+        title: title.into(),
+        panels: STEPS
+            .iter()
+            .map(|(name, phases)| Panel {
+                title: (*name).into(),
+                series: groups.iter().map(|(l, rs)| series(l, rs, phases)).collect(),
+            })
+            .collect(),
+    }
+}
+
+fn write(out: &Path, name: &str, fig: &Figure) -> anyhow::Result<()> {
+    let svg = plot::svg(fig)?;
+    std::fs::write(out.join(format!("{name}.svg")), svg)?;
+    std::fs::write(out.join(format!("{name}.png")), plot::png(fig)?)?;
+    Ok(())
+}
+
+/// The figures of a log, by file stem.
+pub fn figures(facts: &LogFacts) -> Vec<(String, Figure)> {
+    let cold: Vec<&RunRecord> = facts.runs.iter().filter(|r| r.transferred == 0).collect();
+    let warm: Vec<&RunRecord> = facts.runs.iter().filter(|r| r.transferred > 0).collect();
+    let mut figs = vec![(
+        "curves_all".to_string(),
+        curves(
+            "Mean of max(Q3) of % success, all parts, cold start",
+            &[("all parts".into(), cold.clone())],
+        ),
+    )];
+    if !warm.is_empty() {
+        figs.push((
+            "cold_vs_transfer".into(),
+            curves(
+                "Cold start vs transfer: mean of max(Q3) of % success",
+                &[("cold".into(), cold), ("transfer".into(), warm)],
+            ),
+        ));
+    }
+    let groups = analysis::groups(&facts.runs);
+    let mut objects: Vec<&str> = Vec::new();
+    for r in &facts.runs {
+        if !objects.contains(&r.object.as_str()) {
+            objects.push(&r.object);
+        }
+    }
+    for o in objects {
+        let mine: Vec<(String, Vec<&RunRecord>)> = groups
+            .iter()
+            .filter(|(_, rs)| rs.first().is_some_and(|r| r.object == o))
+            .cloned()
+            .collect();
+        figs.push((
+            format!("curves_{o}"),
+            curves(&format!("{o}: mean of max(Q3) of % success"), &mine),
+        ));
+    }
+    figs.push((
+        "final_boxplot".into(),
+        Figure::Boxes {
+            title: "Final evaluations at the recommended parameters (mean per run)".into(),
+            groups: groups
+                .iter()
+                .map(|(g, rs)| {
+                    (
+                        g.clone(),
+                        rs.iter().filter_map(|r| r.final_mean()).collect(),
+                    )
+                })
+                .collect(),
+        },
+    ));
+    figs
+}
+
+/// The report as markdown (tables; figures linked by file name).
+pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
+    let mut md = String::from("# Engram report\n\n");
+    md.push_str(&format!(
+        "{} finished runs, {} trials.\n\n",
+        facts.runs.len(),
+        facts.runs.iter().map(|r| r.trials.len()).sum::<usize>()
+    ));
+    if !facts.unfinished.is_empty() {
+        md.push_str("Left out (unfinished): ");
+        let list: Vec<String> = facts
+            .unfinished
+            .iter()
+            .map(|(run, o, n)| format!("run {run} ({o}, {n} trials)"))
+            .collect();
+        md.push_str(&list.join(", "));
+        md.push_str(".\n\n");
+    }
+    md.push_str("## Optimisation results (the paper's Table III)\n\n");
+    md.push_str(&tables::table_iii(&analysis::table_iii(&facts.runs)));
+    md.push_str("\n## Most similar known part\n\n");
+    md.push_str(&tables::similarity(&analysis::similarity_rows(facts)));
+    md.push_str("\n## Cost, and trials to 90 % of each run's own final max(Q3)\n\n");
+    md.push_str(&tables::costs(&analysis::cost_rows(&facts.runs)));
+    md.push_str("\n## Figures\n\n");
+    for f in figure_names {
+        md.push_str(&format!("![{f}]({f}.png) ([svg]({f}.svg))\n\n"));
+    }
+    md
+}
+
+/// Reads the whole log, writes the figures and `report.md` into `out`.
+pub fn run(store: &Store, out: &Path) -> anyhow::Result<()> {
+    let events: Vec<Event> = store
+        .read_from(0)
+        .map(|r| r.map(|r| r.event))
+        .collect::<Result<_, _>>()
+        .context("reading the log")?;
+    let facts = analysis::fold(&events);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let figs = figures(&facts);
+    let mut names = Vec::new();
+    for (name, fig) in &figs {
+        write(out, name, fig).with_context(|| format!("writing figure {name}"))?;
+        names.push(name.clone());
+    }
+    let md = markdown(&facts, &names);
+    let file = out.join("report.md");
+    std::fs::write(&file, &md).with_context(|| format!("writing {}", file.display()))?;
+    print!("{md}");
+    eprintln!(
+        "wrote {} and {} figures (PNG + SVG) to {}",
+        file.display(),
+        names.len(),
+        out.display()
+    );
+    Ok(())
+}
