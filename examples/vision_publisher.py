@@ -129,9 +129,21 @@ def read_ply(path: str) -> list:
         return points
 
 
+PORTS_MAX = 16  # as actors/bus/src/domain.rs: services created here admit as many ports
+NODES_MAX = 64
+
+
 def node(domain: str):
     config = iox2.config.default()
     config.global_cfg.prefix = iox2.FileName.new(f"iox2_{domain}_")
+    ps = config.defaults.publish_subscribe
+    ps.max_publishers = PORTS_MAX
+    ps.max_subscribers = PORTS_MAX
+    ps.max_nodes = NODES_MAX
+    ev = config.defaults.event
+    ev.max_notifiers = PORTS_MAX
+    ev.max_listeners = PORTS_MAX
+    ev.max_nodes = NODES_MAX
     return (
         iox2.NodeBuilder.new()
         .config(config)

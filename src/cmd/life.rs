@@ -328,7 +328,6 @@ async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let life_span = tracing::info_span!("life", steps = args.steps.len(), runs = total_runs);
-    let _life = life_span.enter();
     let mut rows = Vec::new();
     let life_start = Instant::now();
     for step in &args.steps {
@@ -397,8 +396,12 @@ async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::
                     (started, Vec::new(), source.map(|s| (s.0, s.1)))
                 }
             };
-            let run_span = tracing::info_span!("run", run = started.run, part = name.as_str());
-            let _run = run_span.enter();
+            let run_span = tracing::info_span!(
+                parent: &life_span,
+                "run",
+                run = started.run,
+                part = name.as_str()
+            );
             let bar = runner::progress(&started, trials.len() as u32);
             let progress_bar = bar.clone();
             let report = actors
@@ -407,6 +410,7 @@ async fn live(actors: &Actors, args: &LifeArgs) -> anyhow::Result<std::process::
                     started: started.clone(),
                     trials,
                     attempts: args.attempts as u32,
+                    span: run_span,
                     progress: Box::new(move |done, status| {
                         progress_bar.set_position(u64::from(done));
                         progress_bar.set_message(status.to_string());

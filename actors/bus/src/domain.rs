@@ -13,6 +13,11 @@ use crate::error::BusError;
 
 static CONFIG: OnceLock<Config> = OnceLock::new();
 
+/// Publishers (and subscribers, notifiers, listeners) a service of ours admits.
+pub const PORTS_MAX: usize = 16;
+/// Nodes (≈ processes and subscription threads) that may open one service.
+pub const NODES_MAX: usize = 64;
+
 /// The iceoryx2 file prefix of a domain.
 pub fn prefix(domain: &str) -> String {
     format!("iox2_{domain}_")
@@ -20,6 +25,14 @@ pub fn prefix(domain: &str) -> String {
 
 fn config_for(domain: &str) -> Result<Config, BusError> {
     let mut config = Config::default();
+    // Room for several lives, actors and observers on one bus (iceoryx2's defaults allow
+    // two publishers per service). Services take these when they are created.
+    config.defaults.publish_subscribe.max_publishers = PORTS_MAX;
+    config.defaults.publish_subscribe.max_subscribers = PORTS_MAX;
+    config.defaults.publish_subscribe.max_nodes = NODES_MAX;
+    config.defaults.event.max_notifiers = PORTS_MAX;
+    config.defaults.event.max_listeners = PORTS_MAX;
+    config.defaults.event.max_nodes = NODES_MAX;
     config.global.prefix = FileName::new(prefix(domain).as_bytes()).map_err(|e| {
         BusError::Node(format!(
             "bus domain {domain:?} is not a valid file prefix: {e:?}"

@@ -71,6 +71,7 @@ pub fn to_grasp(r: &TrialRequest, space: &ParamSpace) -> Result<Grasp, String> {
     }
     Ok(Grasp {
         object: object.to_string(),
+        run: r.run,
         trial: r.iteration,
         unit_params: unit.to_vec(),
         params: space.to_physical(unit),

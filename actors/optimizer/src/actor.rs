@@ -89,6 +89,8 @@ pub struct Drive {
     pub attempts: u32,
     /// Progress callback.
     pub progress: Progress,
+    /// The span the run's trials are traced under (the caller's `run` span).
+    pub span: tracing::Span,
 }
 
 /// The evaluator's answer, as taken from the bus.
@@ -107,6 +109,7 @@ struct Driving {
     opt: Optimizer,
     attempts: u32,
     progress: Progress,
+    span: tracing::Span,
     pending: Option<Pending>,
     failures_in_a_row: u32,
     timing: Timing,
@@ -249,6 +252,13 @@ impl OptimizerActor {
                         return act.end(Err(RunError::Memory("the memory actor is gone".into())))
                     }
                 }
+                let trial_span = tracing::info_span!(
+                    parent: &d.span,
+                    "trial",
+                    iteration = pending.proposal.iteration,
+                    phase = pending.proposal.phase.name()
+                );
+                let _trial = trial_span.enter();
                 let t_tell = Instant::now();
                 if let Err(e) = d.opt.tell(pending.proposal.iteration, &evaluated.outcome()) {
                     return act.end(Err(e.into()));
@@ -286,6 +296,7 @@ impl OptimizerActor {
                         .map_or("-".to_string(), |v| format!("{v:.2}"))
                 );
                 (d.progress)(d.opt.observations().len() as u32, &status);
+                drop(_trial);
                 act.next(ctx);
             });
         ctx.wait(fut);
@@ -337,6 +348,7 @@ impl Handler<Drive> for OptimizerActor {
             opt,
             attempts: msg.attempts,
             progress: msg.progress,
+            span: msg.span,
             pending: None,
             failures_in_a_row: 0,
             timing: Timing::default(),

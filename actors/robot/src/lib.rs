@@ -64,6 +64,8 @@ impl Actor for RobotActor {
 pub struct Grasp {
     /// The object in the bin (a catalogue part for the sim backend).
     pub object: String,
+    /// The run (for tracing).
+    pub run: u64,
     /// The run's iteration (the external protocol's trial number).
     pub trial: u32,
     /// The parameters, scaled to [0, 1].
@@ -99,12 +101,12 @@ fn sim_grasp(config: &SimConfig, g: &Grasp) -> Reply {
     let mut session = Session::new(part, config, g.seed);
     let mut attempts = Vec::with_capacity(g.attempts as usize);
     for k in 0..g.attempts {
-        let span = tracing::debug_span!("attempt", k, outcome = tracing::field::Empty);
+        let span = tracing::debug_span!("attempt", k);
         let _enter = span.enter();
         let a = session.attempt(&params);
-        span.record("outcome", a.outcome.name());
-        if let Outcome::NoGrasp(why) = &a.outcome {
-            tracing::trace!(why = why.as_str(), "no grasp");
+        match &a.outcome {
+            Outcome::NoGrasp(why) => tracing::debug!(why = why.as_str(), "no grasp"),
+            other => tracing::debug!(outcome = other.name(), steps = a.steps, "grasped"),
         }
         attempts.push(a);
     }
@@ -120,6 +122,13 @@ impl Handler<Grasp> for RobotActor {
     type Result = MessageResult<Grasp>;
 
     fn handle(&mut self, g: Grasp, _ctx: &mut Self::Context) -> Self::Result {
+        let span = tracing::info_span!(
+            "trial",
+            run = g.run,
+            iteration = g.trial,
+            object = g.object.as_str()
+        );
+        let _enter = span.enter();
         let t = Instant::now();
         let reply = match &mut self.worker {
             Worker::Sim(config) => sim_grasp(config, &g),
