@@ -181,7 +181,8 @@ impl Actors {
             .memory
             .send(Append(events))
             .await
-            .map_err(|_| anyhow::anyhow!("the memory actor stopped"))??)
+            .map_err(|_| anyhow::anyhow!("the memory actor stopped"))??
+            .seqs)
     }
 
     /// Stops every actor and waits for their threads (ports are released, the store
@@ -540,10 +541,11 @@ fn summary(procedural: &ProceduralMemory, args: &LifeArgs, rows: &[Row], seconds
     let t = time_split(rows);
     if t["trials"].as_u64().unwrap_or(0) > 0 {
         println!(
-            "time per trial: robot {} s, model {} ms, orchestration {} µs (medians); robot share of all run time {} %",
+            "time per trial: robot {} s, model {} ms, orchestration {} µs of which the durable write {} µs (medians); robot share of all run time {} %",
             num(t["robot_s_median"].as_f64(), 3),
             num(t["model_ms_median"].as_f64(), 2),
             num(t["orchestration_us_median"].as_f64(), 0),
+            num(t["durable_write_us_median"].as_f64(), 0),
             num(t["robot_share_percent"].as_f64(), 1),
         );
     }
@@ -569,10 +571,11 @@ fn time_split(rows: &[Row]) -> serde_json::Value {
             .flat_map(|r| f(&r.timing).iter().copied())
             .collect()
     };
-    let (mut robot, mut model, mut over) = (
+    let (mut robot, mut model, mut over, mut durable) = (
         all(|t| &t.robot_us),
         all(|t| &t.model_us),
         all(|t| &t.overhead_us),
+        all(|t| &t.durable_us),
     );
     let run_seconds: f64 = rows.iter().map(|r| r.seconds).sum();
     let robot_total = robot.iter().sum::<u64>() as f64 / 1e6;
@@ -581,6 +584,7 @@ fn time_split(rows: &[Row]) -> serde_json::Value {
         "robot_s_median": median(&mut robot).map(|v| v / 1e6),
         "model_ms_median": median(&mut model).map(|v| v / 1e3),
         "orchestration_us_median": median(&mut over),
+        "durable_write_us_median": median(&mut durable),
         "robot_seconds": robot_total,
         "robot_share_percent": if run_seconds > 0.0 { Some(100.0 * robot_total / run_seconds) } else { None },
     })

@@ -54,19 +54,29 @@ impl Actor for MemoryActor {
 
 /// Appends events atomically (one flush) and answers with their sequence numbers.
 #[derive(Debug, Message)]
-#[rtype(result = "Result<Range<u64>, StoreError>")]
+#[rtype(result = "Result<Appended, StoreError>")]
 pub struct Append(pub Vec<Event>);
 
+/// What an append did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Appended {
+    /// The events' sequence numbers.
+    pub seqs: Range<u64>,
+    /// How long the store took to make them durable (encode, write, flush).
+    pub durable: std::time::Duration,
+}
+
 impl Handler<Append> for MemoryActor {
-    type Result = Result<Range<u64>, StoreError>;
+    type Result = Result<Appended, StoreError>;
 
     fn handle(&mut self, msg: Append, _ctx: &mut Self::Context) -> Self::Result {
         let _span = tracing::trace_span!("append", events = msg.0.len()).entered();
         let t = std::time::Instant::now();
         let seqs = self.store.append_batch(&msg.0)?;
+        let durable = t.elapsed();
         tracing::debug!(
             events = msg.0.len(),
-            durable_us = t.elapsed().as_micros() as u64,
+            durable_us = durable.as_micros() as u64,
             "appended and flushed"
         );
         if let (Some((p, _)), Some(last)) = (&self.committed, msg.0.last()) {
@@ -80,7 +90,7 @@ impl Handler<Append> for MemoryActor {
                 tracing::warn!("announcing commit {}: {e}", c.last);
             }
         }
-        Ok(seqs)
+        Ok(Appended { seqs, durable })
     }
 }
 

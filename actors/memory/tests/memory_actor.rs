@@ -33,12 +33,14 @@ fn appends_are_answered_with_seqs_and_announced_and_the_store_has_them_all() {
             .send(Append(vec![observed("a")]))
             .await
             .unwrap()
-            .unwrap();
+            .unwrap()
+            .seqs;
         let b = memory
             .send(Append(vec![observed("b"), observed("c")]))
             .await
             .unwrap()
-            .unwrap();
+            .unwrap()
+            .seqs;
         let names: Vec<String> = memory
             .send(Read::new(|s| {
                 s.with_memories(|m| m.semantic().objects().keys().cloned().collect())

@@ -62,6 +62,9 @@ pub struct Timing {
     pub model_us: Vec<u64>,
     /// Per trial: everything else — bus hops, the evaluator, the append and flush, µs.
     pub overhead_us: Vec<u64>,
+    /// Per trial: of the overhead, the store's write and flush that make the trial
+    /// durable, µs.
+    pub durable_us: Vec<u64>,
 }
 
 /// The end of a run's drive.
@@ -245,8 +248,8 @@ impl OptimizerActor {
             .map(move |res, act, ctx| {
                 let append_us = t_append.elapsed().as_micros() as u64;
                 let Some(d) = act.run.as_mut() else { return };
-                match res {
-                    Ok(Ok(_)) => {}
+                match &res {
+                    Ok(Ok(done)) => d.timing.durable_us.push(done.durable.as_micros() as u64),
                     Ok(Err(e)) => return act.end(Err(RunError::Memory(e.to_string()))),
                     Err(_) => {
                         return act.end(Err(RunError::Memory("the memory actor is gone".into())))

@@ -180,7 +180,7 @@ async fn register(
         return Ok(None);
     }
     match memory.send(Append(events)).await {
-        Ok(Ok(seqs)) => Ok(Some(seqs)),
+        Ok(Ok(done)) => Ok(Some(done.seqs)),
         Ok(Err(e)) => Err(e.to_string()),
         Err(_) => Err("the memory actor is gone".into()),
     }
