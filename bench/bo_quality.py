@@ -94,7 +94,7 @@ def main():
     args = ap.parse_args()
     rows = []
     t = time.time()
-    out = subprocess.run(["cargo", "run", "-q", "--release", "-p", "engram-optimizer", "--example", "quality", "--",
+    out = subprocess.run(["cargo", "run", "-q", "--release", "-p", "engram-bo", "--example", "quality", "--",
                           str(args.seeds)], cwd=ROOT, check=True, capture_output=True, text=True).stdout
     rows += [json.loads(l) for l in out.splitlines() if l.strip()]
     print(f"engram + random: {time.time() - t:.0f} s", file=sys.stderr)

@@ -54,6 +54,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             direction: Direction::Maximize,
             parallel: 1,
             transferred: vec![],
+            arm: String::new(),
+            heap_seed: 0,
         }),
         trial(0, 0.2, 40.0),
         trial(1, 0.6, 66.7),

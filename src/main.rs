@@ -2,7 +2,8 @@
 //! by the user and the environment; everything else lives in the library crates.
 
 mod cmd;
-mod runner;
+mod model;
+mod progress;
 mod space_file;
 mod table;
 
@@ -380,7 +381,9 @@ struct CompareArgs {
     /// Comparison method.
     #[arg(long, value_enum, default_value_t = MethodArg::Pointnet)]
     method: MethodArg,
-    /// PointNet weights (default: the model shipped in models/).
+    /// PointNet weights (default: $ENGRAM_MODEL, then pointnet.safetensors next to the
+    /// executable, then DATA/models/pointnet.safetensors, then the model built into
+    /// this binary).
     #[arg(long, value_name = "FILE.safetensors")]
     model: Option<PathBuf>,
 }
@@ -632,7 +635,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 max_failures: o.max_failures,
                 trial_timeout_s: o.trial_timeout,
             };
-            cmd::optimize::run(&cmd::open(&data)?, &args)
+            cmd::optimize::run(cmd::open(&data)?, &args)
         }
         Command::Sim(sim) => {
             let choice = |p: PartArgs| cmd::sim::PartChoice {
@@ -705,7 +708,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let default_parts: Vec<String> = if quick {
                 vec!["peg".into(), "hex-nut".into(), "peg-xl".into()]
             } else {
-                cmd::life::DEFAULT_PARTS
+                engram_life::DEFAULT_PARTS
                     .iter()
                     .map(|s| s.to_string())
                     .collect()
@@ -718,38 +721,44 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 TransferArg::Nearest => transfer_count,
                 TransferArg::Off => 0,
             };
+            let arm = engram_life::Arm {
+                name: String::new(),
+                transfer_count,
+                infill,
+            };
             let steps = parts
                 .unwrap_or(default_parts)
                 .into_iter()
-                .map(|part| cmd::life::Step {
+                .map(|part| engram_life::Step {
                     part,
                     runs,
-                    transfer_count,
-                    infill,
+                    arm: arm.clone(),
                 })
                 .collect();
+            let budget = budget.unwrap_or(if quick {
+                engram_events::Budget {
+                    init: 8,
+                    infill: 6,
+                    final_evals: 3,
+                }
+            } else {
+                engram_events::Budget::PAPER
+            });
+            let source = model::find(compare.model.as_deref(), &data)?;
             let args = cmd::life::LifeArgs {
-                steps,
-                by_arm: false,
-                budget: budget.unwrap_or(if quick {
-                    engram_events::Budget {
-                        init: 8,
-                        infill: 6,
-                        final_evals: 3,
-                    }
-                } else {
-                    engram_events::Budget::PAPER
-                }),
-                attempts: attempts.unwrap_or(if quick { 6 } else { 15 }),
-                seed,
-                method: method_of(compare.method),
-                model: compare.model.unwrap_or_else(cmd::similarity::default_model),
+                config: engram_life::LifeConfig {
+                    steps,
+                    by_arm: false,
+                    plan: engram_life::RunPlan::paper(engram_life::grasp_space(), budget, seed),
+                    attempts: attempts.unwrap_or(if quick { 6 } else { 15 }) as u32,
+                },
+                comparer: model::comparer(method_of(compare.method), &source)?,
                 json,
                 local_evaluator: matches!(evaluator, EvaluatorArg::Local),
                 listen_vision: vision,
                 trial_timeout,
             };
-            cmd::life::run(cmd::open(&data)?, &args)
+            cmd::life::run(cmd::open(&data)?, args)
         }
         Command::Experiment {
             which,
@@ -764,7 +773,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ExperimentArg::Expert => cmd::experiment::Which::Expert,
                 ExperimentArg::Ablation => cmd::experiment::Which::Ablation,
             };
-            cmd::experiment::run(cmd::open(&data)?, which, quick, runs, seed, &out)
+            let comparer = model::comparer(
+                engram_similarity::compare::Method::PointNet,
+                &model::find(None, &data)?,
+            )?;
+            cmd::experiment::run(cmd::open(&data)?, which, quick, runs, seed, &out, comparer)
         }
         Command::Report { out } => {
             cmd::report::run(&cmd::open(&data)?, &out)?;
@@ -775,11 +788,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             trial_timeout,
         }) => {
             let backend = match external {
-                Some(command) => engram_robot::Backend::External {
-                    argv: engram_robot::split_command(&command)?,
+                Some(command) => engram_robot_actor::Backend::External {
+                    argv: engram_robot_actor::split_command(&command)?,
                     timeout: trial_timeout,
                 },
-                None => engram_robot::Backend::Sim(engram_sim::eval::SimConfig::default()),
+                None => engram_robot_actor::Backend::Sim(engram_sim::eval::SimConfig::default()),
             };
             cmd::actor::evaluator(backend)
         }
@@ -787,11 +800,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             compare,
             max_points,
         }) => {
-            let model = compare
-                .model
-                .clone()
-                .unwrap_or_else(cmd::similarity::default_model);
-            let comparer = cmd::similarity::Comparer::new(method_of(compare.method), &model)?;
+            let source = model::find(compare.model.as_deref(), &data)?;
+            let comparer = model::comparer(method_of(compare.method), &source)?;
             cmd::actor::similarity(cmd::open(&data)?, comparer, max_points)
         }
         Command::Vision(VisionCommand::Send {
@@ -801,14 +811,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             json,
         }) => cmd::actor::send_cloud(&name, &cloud, timeout, json),
         Command::Similarity(command) => {
-            use cmd::similarity::Comparer;
             let comparer = |c: &CompareArgs| {
-                let method = method_of(c.method);
-                let model = c
-                    .model
-                    .clone()
-                    .unwrap_or_else(cmd::similarity::default_model);
-                Comparer::new(method, &model)
+                model::comparer(
+                    method_of(c.method),
+                    &model::find(c.model.as_deref(), &data)?,
+                )
             };
             match command {
                 SimilarityCommand::Train {
@@ -839,8 +846,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     steps,
                     seed,
                 } => {
-                    let model = model.unwrap_or_else(cmd::similarity::default_model);
-                    cmd::similarity::finetune(&model, &out, minutes, steps, seed)?;
+                    let source = model::find(model.as_deref(), &data)?;
+                    cmd::similarity::finetune(&source, &out, minutes, steps, seed)?;
                 }
                 SimilarityCommand::Add {
                     name,
@@ -878,7 +885,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Demo { runs, seed } => {
-            cmd::demo::run(&cmd::open(&data)?, runs, seed)?;
+            cmd::demo::run(&data, runs, seed)?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -293,17 +293,58 @@ fn the_similarity_actor_refuses_bad_clouds_keeps_running_and_registers_good_ones
     }
 }
 
-#[test]
-fn the_python_vision_publisher_registers_a_part_and_hears_its_nearest() {
-    let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_iceoryx2 = Command::new(&python)
-        .args(["-c", "import iceoryx2"])
+/// A Python that can `import iceoryx2`: `$PYTHON` if set, else a virtual environment
+/// under the target directory that this test makes once (`python3 -m venv`, then
+/// `pip install iceoryx2==0.10.0`, the crate's version), so `cargo test` needs nothing
+/// installed by hand and leaves the system's Python alone.
+fn python_with_iceoryx2() -> String {
+    let imports = |python: &str| {
+        Command::new(python)
+            .args(["-c", "import iceoryx2"])
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if let Some(python) = std::env::var("PYTHON").ok().filter(|p| !p.is_empty()) {
+        assert!(imports(&python), "$PYTHON={python} cannot import iceoryx2");
+        return python;
+    }
+    let venv = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("py-iceoryx2");
+    let python = venv.join("bin/python").to_string_lossy().into_owned();
+    if imports(&python) {
+        return python;
+    }
+    let made = Command::new("python3")
+        .args(["-m", "venv"])
+        .arg(&venv)
         .status()
         .is_ok_and(|s| s.success());
     assert!(
-        has_iceoryx2,
-        "this test needs the iceoryx2 Python package: pip install iceoryx2==0.10.0 (.ci/run does)"
+        made,
+        "python3 -m venv {} failed (is python3 installed?)",
+        venv.display()
     );
+    let installed = Command::new(&python)
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "iceoryx2==0.10.0",
+        ])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        installed && imports(&python),
+        "installing iceoryx2==0.10.0 into {} failed (is PyPI reachable?)",
+        venv.display()
+    );
+    python
+}
+
+#[test]
+fn the_python_vision_publisher_registers_a_part_and_hears_its_nearest() {
+    let python = python_with_iceoryx2();
     let domain = fresh_domain();
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");

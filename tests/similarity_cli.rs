@@ -231,3 +231,42 @@ fn finetuning_retrains_the_head_and_keeps_the_features() {
         "{a:?} vs {b:?}"
     );
 }
+
+#[test]
+fn a_binary_copied_to_an_empty_directory_finds_its_model() {
+    // Regression: the model was found through the build's CARGO_MANIFEST_DIR, so a copied
+    // or installed binary failed once its checkout was gone.
+    let dir = tempfile::tempdir().unwrap();
+    let exe = dir.path().join("engram");
+    std::fs::copy(env!("CARGO_BIN_EXE_engram"), &exe).unwrap();
+    let run = |args: &[&str], envs: &[(&str, &str)]| {
+        let mut c = std::process::Command::new(&exe);
+        c.current_dir(dir.path())
+            .env_remove("ENGRAM_MODEL")
+            .env("ENGRAM_BUS_DOMAIN", common::fresh_domain())
+            .args(args);
+        for (k, v) in envs {
+            c.env(k, v);
+        }
+        c.output().unwrap()
+    };
+    let out = run(&["similarity", "query", "--part", "peg", "--json"], &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("peg-xl"), "peg's nearest parts: {text}");
+    // A model that is named but missing is an error naming where it looked.
+    let out = run(
+        &["similarity", "query", "--part", "peg"],
+        &[("ENGRAM_MODEL", "/nowhere/pointnet.safetensors")],
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("/nowhere/pointnet.safetensors") && err.contains("ENGRAM_MODEL"),
+        "{err}"
+    );
+}

@@ -43,6 +43,24 @@ pub enum Phase {
 }
 
 impl Phase {
+    /// Every phase, in run order.
+    pub const ALL: [Phase; 4] = [Phase::Init, Phase::Transfer, Phase::Infill, Phase::Final];
+
+    /// The phase's number on the wire (the bus): its position in [`Phase::ALL`].
+    pub fn code(self) -> u8 {
+        match self {
+            Phase::Init => 0,
+            Phase::Transfer => 1,
+            Phase::Infill => 2,
+            Phase::Final => 3,
+        }
+    }
+
+    /// The phase with this wire number, if any.
+    pub fn from_code(code: u8) -> Option<Phase> {
+        Phase::ALL.get(usize::from(code)).copied()
+    }
+
     /// The snake_case name used in JSON and tables.
     pub fn name(self) -> &'static str {
         match self {
@@ -118,6 +136,9 @@ pub struct ObjectObserved {
 }
 
 /// An optimisation run began: everything needed to replay or resume it.
+///
+/// Schema v2 added [`arm`](RunStarted::arm) and [`heap_seed`](RunStarted::heap_seed);
+/// v1 records decode with an empty arm and a heap seed derived from the run seed.
 #[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
 pub struct RunStarted {
     /// The run's id.
@@ -128,7 +149,7 @@ pub struct RunStarted {
     pub space: ParamSpace,
     /// Split of the evaluation budget.
     pub budget: Budget,
-    /// Seed of every random choice the optimiser makes in this run.
+    /// Seed of every random choice the optimiser makes in this run (design, proposals).
     pub seed: u64,
     /// EQI quantile level β.
     pub beta: f64,
@@ -142,6 +163,63 @@ pub struct RunStarted {
     pub parallel: u32,
     /// Parameter sets taken from similar objects into the initial design.
     pub transferred: Vec<TransferredPoint>,
+    /// The experiment arm this run belongs to (`""`: none), so arms are told apart by
+    /// name, never by counting transferred points.
+    #[serde(default)]
+    pub arm: String,
+    /// Seed of the robot's side of every trial (heaps, camera noise), independent of
+    /// [`seed`](RunStarted::seed): two runs can share their heaps and differ in design,
+    /// or the reverse.
+    #[serde(default)]
+    pub heap_seed: u64,
+}
+
+/// Schema v1 of [`RunStarted`], kept to decode old logs.
+#[derive(Debug, Clone, PartialEq, Decode)]
+pub(crate) struct RunStartedV1 {
+    pub run: RunId,
+    pub object: String,
+    pub space: ParamSpace,
+    pub budget: Budget,
+    pub seed: u64,
+    pub beta: f64,
+    pub infill: InfillKind,
+    pub kernel: KernelKind,
+    pub direction: Direction,
+    pub parallel: u32,
+    pub transferred: Vec<TransferredPoint>,
+}
+
+impl RunStartedV1 {
+    /// The v2 event: no arm, the heap seed a v2 run of this seed gets by default.
+    pub(crate) fn upgrade(self) -> RunStarted {
+        RunStarted {
+            heap_seed: RunStarted::default_heap_seed(self.seed),
+            run: self.run,
+            object: self.object,
+            space: self.space,
+            budget: self.budget,
+            seed: self.seed,
+            beta: self.beta,
+            infill: self.infill,
+            kernel: self.kernel,
+            direction: self.direction,
+            parallel: self.parallel,
+            transferred: self.transferred,
+            arm: String::new(),
+        }
+    }
+}
+
+impl RunStarted {
+    /// The heap seed of a run that was given none: a SplitMix64 step of the run seed
+    /// under its own constant, so it never equals a seed the optimiser draws from.
+    pub fn default_heap_seed(seed: u64) -> u64 {
+        let mut z = seed ^ 0x6865_6170_735f_7631; // "heaps_v1"
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
 }
 
 /// One parameter set was evaluated (or the evaluation failed).
@@ -167,6 +245,61 @@ pub struct TrialEvaluated {
     pub wall_time_us: u64,
     /// Why the evaluation failed, when it did.
     pub failure: Option<String>,
+}
+
+/// What one evaluation of a parameter set gave: the one result type from the robot to
+/// the optimiser and the log.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Evaluation {
+    /// A finite score.
+    Score {
+        /// The score.
+        score: f64,
+        /// Attempts made (0 if the black box does not say).
+        attempts: u32,
+        /// Successes among them.
+        successes: u32,
+    },
+    /// No score, for this reason.
+    Failed(String),
+}
+
+impl Evaluation {
+    /// A bare score, from a black box that does not count attempts.
+    pub fn score(score: f64) -> Evaluation {
+        Evaluation::Score {
+            score,
+            attempts: 0,
+            successes: 0,
+        }
+    }
+
+    /// A failure, for this reason.
+    pub fn failed(why: impl Into<String>) -> Evaluation {
+        Evaluation::Failed(why.into())
+    }
+
+    /// The score, if there is one.
+    pub fn value(&self) -> Option<f64> {
+        match self {
+            Evaluation::Score { score, .. } => Some(*score),
+            Evaluation::Failed(_) => None,
+        }
+    }
+}
+
+impl TrialEvaluated {
+    /// What the evaluation gave, as the optimiser is told it.
+    pub fn evaluation(&self) -> Evaluation {
+        match (self.score, &self.failure) {
+            (Some(score), _) => Evaluation::Score {
+                score,
+                attempts: self.attempts,
+                successes: self.successes,
+            },
+            (None, why) => Evaluation::Failed(why.clone().unwrap_or_default()),
+        }
+    }
 }
 
 /// Why a run stopped.
@@ -297,7 +430,15 @@ impl EventType {
 
     /// The current schema version of this type's payload.
     pub fn schema_version(self) -> u16 {
-        1
+        match self {
+            EventType::RunStarted => 2,
+            _ => 1,
+        }
+    }
+
+    /// Every schema version of this type's payload that this build decodes.
+    pub fn schema_versions(self) -> std::ops::RangeInclusive<u16> {
+        1..=self.schema_version()
     }
 
     /// The snake_case name used in the JSON-lines export (`trial_evaluated`, …).

@@ -42,11 +42,11 @@ mod validate;
 pub use codec::{BincodeCodec, Codec};
 pub use envelope::{DecodeError, EncodeError, Record};
 pub use event::{
-    cloud_digest, Direction, EmbeddingComputed, Event, EventType, InfillKind, KernelKind,
-    ObjectObserved, ObjectSource, Phase, RunFinished, RunId, RunStarted, Termination,
+    cloud_digest, Direction, EmbeddingComputed, Evaluation, Event, EventType, InfillKind,
+    KernelKind, ObjectObserved, ObjectSource, Phase, RunFinished, RunId, RunStarted, Termination,
     TransferredPoint, TrialEvaluated,
 };
-pub use space::{Budget, ParamSpace, ParamSpec};
+pub use space::{Budget, ParamSpace, ParamSpec, SpaceDigest};
 pub use validate::{
     ValidationError, CLOUD_POINTS_MAX, EMBEDDING_DIM_MAX, NAME_BYTES_MAX, PARAMS_MAX,
 };

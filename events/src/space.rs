@@ -42,6 +42,27 @@ impl ParamSpace {
             .collect()
     }
 
+    /// A 64-bit FNV-1a digest of the names and bounds, in order (units are labels and
+    /// do not enter): two runs can share parameters, by transfer or resumption, exactly
+    /// when their spaces have the same digest.
+    pub fn digest(&self) -> SpaceDigest {
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |bytes: &[u8]| {
+            for b in bytes {
+                hash ^= u64::from(*b);
+                hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        eat(&(self.params.len() as u64).to_le_bytes());
+        for p in &self.params {
+            eat(&(p.name.len() as u64).to_le_bytes());
+            eat(p.name.as_bytes());
+            eat(&p.low.to_bits().to_le_bytes());
+            eat(&p.high.to_bits().to_le_bytes());
+        }
+        SpaceDigest(hash)
+    }
+
     /// Maps physical values back to the unit cube.
     pub fn to_unit(&self, physical: &[f64]) -> Vec<f64> {
         self.params
@@ -49,6 +70,19 @@ impl ParamSpace {
             .zip(physical)
             .map(|(p, x)| (x - p.low) / (p.high - p.low))
             .collect()
+    }
+}
+
+/// The identity of a parameter space ([`ParamSpace::digest`]): what the memories match
+/// runs on when one run's parameters are to be used by another.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Encode, Decode, Serialize, Deserialize,
+)]
+pub struct SpaceDigest(pub u64);
+
+impl std::fmt::Display for SpaceDigest {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:016x}", self.0)
     }
 }
 

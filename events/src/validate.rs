@@ -200,6 +200,12 @@ impl RunStarted {
         if self.parallel == 0 {
             return Err(ValidationError::Inconsistent("parallel must be at least 1"));
         }
+        limit("arm", self.arm.len(), NAME_BYTES_MAX)?;
+        if self.arm.chars().any(char::is_control) {
+            return Err(ValidationError::Inconsistent(
+                "arm holds a control character",
+            ));
+        }
         limit(
             "transferred",
             self.transferred.len(),

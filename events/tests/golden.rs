@@ -61,3 +61,19 @@ fn golden_bytes_decode_to_the_samples() {
         assert_eq!(record.event, event);
     }
 }
+
+#[test]
+fn run_started_v1_decodes_with_no_arm_and_the_default_heap_seed() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/run_started.v1.bin");
+    let golden = std::fs::read(&path).unwrap();
+    let record = envelope::decode(SEQ, &golden).unwrap();
+    let mut expected = samples::samples()
+        .into_iter()
+        .find(|e| e.event_type() == EventType::RunStarted)
+        .unwrap();
+    if let engram_events::Event::RunStarted(s) = &mut expected {
+        s.arm = String::new();
+        s.heap_seed = engram_events::RunStarted::default_heap_seed(s.seed);
+    }
+    assert_eq!(record.event, expected);
+}

@@ -40,6 +40,8 @@ fn started(run: u64, object: &str, from: Option<&str>) -> Event {
                 }]
             })
             .unwrap_or_default(),
+        arm: String::new(),
+        heap_seed: 0,
     })
 }
 

@@ -12,6 +12,33 @@
 //! ```
 #![deny(missing_docs)]
 
+/// What a family of random streams is for. Each purpose of a seed has its own family,
+/// indexed (e.g. by iteration), so no two purposes ever draw from the same stream: a
+/// trial's heap and the proposal that chose its parameters are independent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Purpose {
+    /// A run's initial design (index 0).
+    Design,
+    /// The proposal of one iteration (index = iteration).
+    Proposal,
+    /// The model fitted for the recommendation (index 0).
+    FinalModel,
+    /// The robot's side of one trial: heap and camera (index = iteration).
+    Heap,
+}
+
+impl Purpose {
+    /// The family's stream number: ASCII tags, never reused.
+    fn tag(self) -> u64 {
+        match self {
+            Purpose::Design => u64::from_be_bytes(*b"p:design"),
+            Purpose::Proposal => u64::from_be_bytes(*b"p:propos"),
+            Purpose::FinalModel => u64::from_be_bytes(*b"p:finalm"),
+            Purpose::Heap => u64::from_be_bytes(*b"p:heaps_"),
+        }
+    }
+}
+
 /// xoshiro256++ seeded through SplitMix64.
 #[derive(Debug, Clone)]
 pub struct Rng {
@@ -44,6 +71,11 @@ impl Rng {
     pub fn derive(seed: u64, stream: u64) -> Rng {
         let mut st = seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03);
         Rng::new(splitmix(&mut st))
+    }
+
+    /// The generator of stream `index` of `purpose`'s family of `seed`.
+    pub fn stream(seed: u64, purpose: Purpose, index: u64) -> Rng {
+        Rng::derive(Rng::derive(seed, purpose.tag()).next_u64(), index)
     }
 
     /// The next 64 random bits.
@@ -86,5 +118,31 @@ impl Rng {
             p.swap(i, self.below(i + 1));
         }
         p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn purposes_never_share_a_stream() {
+        let purposes = [
+            Purpose::Design,
+            Purpose::Proposal,
+            Purpose::FinalModel,
+            Purpose::Heap,
+        ];
+        let mut firsts = std::collections::HashSet::new();
+        for seed in [0, 1, 42] {
+            for p in purposes {
+                for index in 0..100 {
+                    assert!(firsts.insert(Rng::stream(seed, p, index).next_u64()));
+                }
+            }
+            for index in 0..100 {
+                assert!(firsts.insert(Rng::derive(seed, index).next_u64()));
+            }
+        }
     }
 }

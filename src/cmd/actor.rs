@@ -8,20 +8,21 @@ use std::time::{Duration, Instant};
 
 use actix::prelude::*;
 use anyhow::Context;
-use engram_bus::cloud::CloudLimits;
 use engram_bus::{Bus, NearestAnswer, Topic};
 use engram_events::ObjectSource;
-use engram_similarity::actor::{Listen, Observe};
+use engram_similarity_actor::{CloudLimits, Listen, Observe};
 use engram_store::Store;
 use serde_json::json;
 
-use super::life::grasp_space;
-use super::similarity::{part_cloud, Comparer};
-use crate::runner;
+use engram_life::grasp_space;
+use engram_similarity::compare::Comparer;
+
+use super::similarity::part_cloud;
+use crate::progress;
 
 /// Waits until Ctrl-C (or SIGTERM), then stops `arbiters` and waits for them.
 fn serve_until_stopped(system: &actix_rt::SystemRunner, arbiters: Vec<Arbiter>) {
-    let stop = runner::stop_flag();
+    let stop = progress::stop_flag();
     system.block_on(async move {
         while !stop.load(Ordering::SeqCst) {
             actix_rt::time::sleep(Duration::from_millis(50)).await;
@@ -36,12 +37,12 @@ fn serve_until_stopped(system: &actix_rt::SystemRunner, arbiters: Vec<Arbiter>) 
 }
 
 /// `engram actor evaluator`: the evaluator and its robot, until stopped.
-pub fn evaluator(backend: engram_robot::Backend) -> anyhow::Result<ExitCode> {
+pub fn evaluator(backend: engram_robot_actor::Backend) -> anyhow::Result<ExitCode> {
     let system = actix_rt::System::new();
     let arbiter = Arbiter::new();
     let handle = arbiter.handle();
     let addr = system.block_on(async move {
-        engram_evaluator::start(backend, grasp_space(), "engram-evaluator", &handle)
+        engram_evaluator_actor::start(backend, 1, grasp_space(), "engram-evaluator", &handle)
     })?;
     println!(
         "evaluator ready: answering {} on {} (Ctrl-C to stop)",
@@ -63,10 +64,9 @@ pub fn similarity(store: Store, comparer: Comparer, max_points: usize) -> anyhow
         ..CloudLimits::default()
     };
     system.block_on(async move {
-        let memory = engram_memory::start(store, true, &h0);
-        let similarity =
-            engram_similarity::actor::start(comparer, memory, Listen::Bus(limits), &h1)
-                .context("starting the similarity actor")?;
+        let memory = engram_memory_actor::start(store, true, &h0);
+        let similarity = engram_similarity_actor::start(comparer, memory, Listen::Bus(limits), &h1)
+            .context("starting the similarity actor")?;
         for part in engram_sim::parts::catalogue() {
             similarity
                 .send(Observe {

@@ -3,14 +3,20 @@
 //! Three made-up objects, each observed as a point cloud, then tuned by the real BO
 //! engine (EQI, Matérn 3/2) against a synthetic noisy black box (a success probability
 //! peaked at an object-specific point, observed as successes out of 15 Bernoulli
-//! attempts). It exercises the spine and the optimiser — events, log, memories, verify —
-//! before the simulated cell exists; `engram life` replaces it.
+//! attempts), driven through the actors like every other run: the black box is the
+//! robot actor's function backend.
 
-use std::time::Instant;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
 
+use engram_bo::run::Ending;
 use engram_events::*;
-use engram_optimizer::bo::{BoConfig, Optimizer, Outcome};
-use engram_store::Store;
+use engram_life::system::LocalEvaluator;
+use engram_life::{Actors, SystemConfig};
+use engram_optimizer_actor::OptimizerSettings;
+use engram_robot_actor::{Backend, Grasp};
 
 /// SplitMix64: small, seedable, good enough for a demo.
 struct Rng(u64);
@@ -75,87 +81,117 @@ fn cloud(kind: usize, rng: &mut Rng) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// The synthetic black box: successes out of `ATTEMPTS` at a point of the unit cube.
-fn evaluate(optimum: &[f64], x: &[f64], rng: &mut Rng) -> u32 {
+/// The synthetic black box: successes out of `ATTEMPTS` at a point of the unit cube,
+/// drawn from the trial's heap seed.
+fn evaluate(optimum: &[f64], x: &[f64], seed: u64) -> Evaluation {
+    let mut rng = Rng(seed);
     let d2: f64 = optimum.iter().zip(x).map(|(o, v)| (o - v).powi(2)).sum();
     let p = 0.9 * (-d2 / 0.08).exp();
-    (0..ATTEMPTS).filter(|_| rng.unit() < p).count() as u32
-}
-
-fn trial(run: RunId, iteration: u32, phase: Phase, x: &[f64], successes: u32, t: Instant) -> Event {
-    Event::TrialEvaluated(TrialEvaluated {
-        run,
-        iteration,
-        phase,
-        unit_params: x.to_vec(),
-        params: space().to_physical(x),
-        score: Some(f64::from(successes) * 100.0 / f64::from(ATTEMPTS)),
+    let successes = (0..ATTEMPTS).filter(|_| rng.unit() < p).count() as u32;
+    Evaluation::Score {
+        score: f64::from(successes) * 100.0 / f64::from(ATTEMPTS),
         attempts: ATTEMPTS,
         successes,
-        wall_time_us: t.elapsed().as_micros() as u64,
-        failure: None,
-    })
+    }
 }
 
-/// Writes the session, then prints the procedural memory and the verify result.
-pub fn run(store: &Store, runs: u32, seed: u64) -> anyhow::Result<()> {
+/// Writes the session through the actors (the synthetic black box as the robot), then
+/// prints the procedural memory and the verify result.
+pub fn run(data: &Path, runs: u32, seed: u64) -> anyhow::Result<()> {
+    let store = super::open(data)?;
+    let first_seq = store.next_seq();
     let mut rng = Rng(seed);
     let objects = ["demo-ring", "demo-peg", "demo-plate"];
-    let first_seq = store.next_seq();
+    let mut optima = BTreeMap::new();
+    let mut clouds = Vec::new();
     for (kind, object) in objects.iter().enumerate() {
-        let points = cloud(kind, &mut rng);
-        store.append(&Event::ObjectObserved(ObjectObserved {
-            object: object.to_string(),
-            source: ObjectSource::Catalogue,
-            cloud_digest: cloud_digest(&points),
-            cloud: points,
-        }))?;
-        let optimum: Vec<f64> = (0..3).map(|_| 0.2 + 0.6 * rng.unit()).collect();
-        for _ in 0..runs {
-            let run = store.with_memories(|m| m.episodic().next_run_id())?;
-            let started = RunStarted {
-                run,
-                object: object.to_string(),
-                space: space(),
-                budget: BUDGET,
-                seed: rng.next_u64(),
-                beta: 0.7,
-                infill: InfillKind::Eqi,
-                kernel: KernelKind::Matern32,
-                direction: Direction::Maximize,
-                parallel: 1,
-                transferred: vec![],
-            };
-            store.append(&Event::RunStarted(started.clone()))?;
-            let mut opt = Optimizer::new(BoConfig::from_run_started(&started)?);
-            while let Some(p) = opt.ask()? {
-                let t = Instant::now();
-                let s = evaluate(&optimum, &p.unit, &mut rng);
-                store.append(&trial(run, p.iteration, p.phase, &p.unit, s, t))?;
-                opt.tell(
-                    p.iteration,
-                    &Outcome::Score(f64::from(s) * 100.0 / f64::from(ATTEMPTS)),
-                )?;
-            }
-            let rec = opt.recommendation()?;
-            store.append(&Event::RunFinished(RunFinished {
-                run,
-                object: object.to_string(),
-                best_params: space().to_physical(&rec.unit),
-                best_unit_params: rec.unit,
-                predicted: rec.predicted,
-                final_scores: opt.final_scores(),
-                termination: Termination::Completed,
-            }))?;
-        }
+        clouds.push(cloud(kind, &mut rng));
+        optima.insert(
+            object.to_string(),
+            (0..3).map(|_| 0.2 + 0.6 * rng.unit()).collect::<Vec<f64>>(),
+        );
     }
+    let backend = Backend::Function(Arc::new(move |g: &Grasp| match optima.get(&g.object) {
+        Some(optimum) => evaluate(optimum, &g.unit_params, g.seed),
+        None => Evaluation::failed(format!("the demo has no object {:?}", g.object)),
+    }));
+    let system = actix_rt::System::new();
+    let actors = system.block_on(async {
+        Actors::start(SystemConfig {
+            store,
+            similarity: None,
+            evaluator: Some(LocalEvaluator {
+                backend,
+                robots: 1,
+                space: space(),
+            }),
+            optimizer: OptimizerSettings {
+                trial_timeout: Duration::from_secs(60),
+                limits: Default::default(),
+                stop: crate::progress::stop_flag(),
+            },
+        })
+    })?;
+    let result = system.block_on(async {
+        for (object, points) in objects.iter().zip(clouds) {
+            actors
+                .append(vec![Event::ObjectObserved(ObjectObserved {
+                    object: object.to_string(),
+                    source: ObjectSource::Catalogue,
+                    cloud_digest: cloud_digest(&points),
+                    cloud: points,
+                })])
+                .await?;
+            for _ in 0..runs {
+                let run = actors
+                    .read(|s| s.with_memories(|m| m.episodic().next_run_id()))
+                    .await?;
+                let run_seed = rng.next_u64();
+                let started = RunStarted {
+                    run,
+                    object: object.to_string(),
+                    space: space(),
+                    budget: BUDGET,
+                    seed: run_seed,
+                    beta: 0.7,
+                    infill: InfillKind::Eqi,
+                    kernel: KernelKind::Matern32,
+                    direction: Direction::Maximize,
+                    parallel: 1,
+                    transferred: vec![],
+                    arm: String::new(),
+                    heap_seed: RunStarted::default_heap_seed(run_seed),
+                };
+                actors
+                    .append(vec![Event::RunStarted(started.clone())])
+                    .await?;
+                let span = tracing::info_span!("run", run, object = *object);
+                let report = engram_life::drive(
+                    &actors,
+                    started,
+                    Vec::new(),
+                    ATTEMPTS,
+                    span,
+                    Box::new(|_| {}),
+                )
+                .await?;
+                if let Ending::Stopped(stop) = report.ending {
+                    anyhow::bail!("the demo's run {run} stopped: {stop}");
+                }
+            }
+        }
+        Ok(())
+    });
+    actors.stop();
+    result?;
+    let store = super::open(data)?;
     println!(
-        "demo: wrote events {first_seq}..{} to {} (Bayesian optimisation of a synthetic black box)\n",
+        "demo: wrote events {first_seq}..{} to {} (Bayesian optimisation of a synthetic black box, through the actors)\n",
         store.next_seq(),
         store.path().display()
     );
     println!("procedural memory (best parameters per run, ranked per object):");
-    super::memory::procedural(store, None, false)?;
+    super::memory::procedural(&store, None, false)?;
     let report = store.verify()?;
     anyhow::ensure!(
         report.is_ok(),

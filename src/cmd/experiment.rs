@@ -16,8 +16,10 @@ use engram_sim::eval::{evaluate, SimConfig};
 use engram_sim::pipeline::GraspParams;
 use engram_store::Store;
 
-use super::life::{self, LifeArgs, Step};
-use super::similarity::{default_model, Method};
+use engram_life::{Arm, LifeConfig, RunPlan, Step};
+use engram_similarity::compare::Comparer;
+
+use super::life::{self, LifeArgs};
 use crate::table::{num, Table};
 
 /// Which experiment.
@@ -51,12 +53,32 @@ const TRANSFER_PARTS: [&str; 4] = ["hex-nut", "l-bracket", "peg", "bracket"];
 /// fingers 1 cm below the top with 8 mm margin and 15 mm clearance.
 pub const EXPERT: [f64; 9] = [0.005, 1.0, 0.02, 40.0, 20.0, 0.01, 0.008, 0.015, 0.5];
 
+/// The arm of `transfer_count` sets and `infill`, named so every experiment that learns
+/// a part the same way counts the same runs: `cold`, `transfer-3`, `cold-ei`, ….
+fn arm(transfer_count: usize, infill: InfillKind) -> Arm {
+    let base = if transfer_count == 0 {
+        "cold".to_string()
+    } else {
+        format!("transfer-{transfer_count}")
+    };
+    let name = match infill {
+        InfillKind::Eqi => base,
+        InfillKind::EqiPaperCompat => format!("{base}-eqi-paper"),
+        InfillKind::Ei => format!("{base}-ei"),
+        InfillKind::ConfidenceBound => format!("{base}-cb"),
+    };
+    Arm {
+        name,
+        transfer_count,
+        infill,
+    }
+}
+
 fn step(part: &str, runs: u32, transfer_count: usize, infill: InfillKind) -> Step {
     Step {
         part: part.into(),
         runs,
-        transfer_count,
-        infill,
+        arm: arm(transfer_count, infill),
     }
 }
 
@@ -103,6 +125,7 @@ pub fn run(
     runs: Option<u32>,
     seed: u64,
     out: &Path,
+    comparer: Comparer,
 ) -> anyhow::Result<ExitCode> {
     let runs = runs.unwrap_or(if quick { 1 } else { 3 });
     let (budget, attempts) = if quick {
@@ -121,19 +144,19 @@ pub fn run(
         return expert(&store, if quick { 3 } else { 12 }, attempts, out);
     }
     let args = LifeArgs {
-        steps: plan(which, runs),
-        by_arm: true,
-        budget,
-        attempts,
-        seed,
-        method: Method::PointNet,
-        model: default_model(),
+        config: LifeConfig {
+            steps: plan(which, runs),
+            by_arm: true,
+            plan: RunPlan::paper(engram_life::grasp_space(), budget, seed),
+            attempts: attempts as u32,
+        },
+        comparer,
         json: false,
         local_evaluator: true,
         listen_vision: false,
         trial_timeout: Duration::from_secs(600),
     };
-    life::run(store, &args)
+    life::run(store, args)
 }
 
 fn scores(
@@ -214,16 +237,19 @@ mod tests {
     fn experiment_two_learns_after_experiment_one_and_transfers_what_the_sources_have() {
         let p = plan(Which::Transfer, 3);
         assert_eq!(p.len(), 10);
-        assert!(p[..6].iter().all(|s| s.transfer_count == 0));
+        assert!(p[..6].iter().all(|s| s.arm.transfer_count == 0));
         assert_eq!(p[6].part, "hex-nut");
-        assert!(p[6..].iter().all(|s| s.transfer_count == 3));
+        assert!(p[6..].iter().all(|s| s.arm.transfer_count == 3));
         let quick = plan(Which::Transfer, 1);
-        assert!(quick[6..].iter().all(|s| s.transfer_count == 1));
+        assert!(quick[6..].iter().all(|s| s.arm.transfer_count == 1));
         let ablation = plan(Which::Ablation, 2);
         assert_eq!((ablation[0].part.as_str(), ablation[0].runs), ("peg-xl", 5));
-        let counts: Vec<usize> = ablation[1..5].iter().map(|s| s.transfer_count).collect();
+        let counts: Vec<usize> = ablation[1..5]
+            .iter()
+            .map(|s| s.arm.transfer_count)
+            .collect();
         assert_eq!(counts, [0, 1, 3, 5]);
-        assert_eq!(ablation[5].infill, InfillKind::Ei);
+        assert_eq!(ablation[5].arm.infill, InfillKind::Ei);
         assert!(GraspParams::from_physical(&EXPERT).is_ok());
     }
 }

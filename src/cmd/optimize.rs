@@ -2,19 +2,23 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
+use engram_bo::run::{Ending, Limits, Stop};
+use engram_bo::BoConfig;
 use engram_events::{
-    Budget, Direction, Event, InfillKind, KernelKind, ParamSpace, RunId, RunStarted,
+    Budget, Direction, Event, InfillKind, KernelKind, RunFinished, RunId, RunStarted,
 };
-use engram_optimizer::bo::{BoConfig, Optimizer, Proposal};
+use engram_life::system::LocalEvaluator;
+use engram_life::{Actors, SystemConfig};
+use engram_optimizer_actor::OptimizerSettings;
+use engram_robot_actor::{split_command, Backend};
 use engram_store::Store;
 use serde_json::json;
 
-use crate::runner::{self, Ending};
+use crate::progress;
 use crate::table::{num, Table};
-use engram_robot::{split_command, BlackBox, Reply};
 
 /// Everything `engram optimize` was asked to do.
 #[derive(Debug, Clone)]
@@ -55,73 +59,83 @@ fn clock_seed() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// Starts (or resumes) the run and drives it to its end or to a clean stop.
-pub fn run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<ExitCode> {
+/// Starts (or resumes) the run and drives it to its end or to a clean stop, through
+/// the actors: the optimizer actor publishes each trial on the bus, an in-process
+/// evaluator hands it to one of `--parallel` robots, each with its own child process.
+pub fn run(store: Store, args: &OptimizeArgs) -> anyhow::Result<ExitCode> {
     let argv = split_command(&args.evaluator)?;
     anyhow::ensure!(args.parallel >= 1, "--parallel must be at least 1");
     anyhow::ensure!(
-        args.trial_timeout_s.is_finite() && args.trial_timeout_s > 0.0,
-        "--trial-timeout must be a positive number of seconds"
+        args.trial_timeout_s.is_finite()
+            && args.trial_timeout_s > 0.0
+            && args.trial_timeout_s <= 1e7,
+        "--trial-timeout must be a positive number of seconds, at most 10 000 000"
     );
     let (started, trials) = match args.resume {
-        Some(run) => runner::load_run(store, run)?,
-        None => (start_run(store, args)?, Vec::new()),
+        Some(run) => engram_life::load_run(&store, run, None)?,
+        None => (start_run(&store, args)?, Vec::new()),
     };
-    let config = BoConfig::from_run_started(&started)?;
-    let mut opt = Optimizer::resume(config, &trials)
-        .with_context(|| format!("replaying run {}", started.run))?;
     if args.resume.is_some() {
         eprintln!(
             "resuming run {} on {} at iteration {} of {}",
             started.run,
             started.object,
-            opt.next_iteration(),
+            trials.len(),
             started.budget.total()
         );
     }
-
-    let stop = runner::stop_flag();
     let timeout = Duration::from_secs_f64(args.trial_timeout_s);
-    let mut boxes: Vec<BlackBox> = (0..args.parallel)
-        .map(|_| BlackBox::new(argv.clone(), timeout))
-        .collect();
-    let bar = runner::progress(&started, opt.next_iteration());
-    let space = started.space.clone();
-    let ending = runner::drive(
+    let system = actix_rt::System::new();
+    let config = SystemConfig {
         store,
-        &started,
-        &mut opt,
-        args.parallel as usize,
-        args.max_failures,
-        &stop,
-        &bar,
-        &mut |batch| evaluate_batch(&mut boxes, &space, batch),
-    )?;
+        similarity: None,
+        evaluator: Some(LocalEvaluator {
+            backend: Backend::External { argv, timeout },
+            robots: started.parallel as usize,
+            space: started.space.clone(),
+        }),
+        optimizer: OptimizerSettings {
+            // The robot's own timeout answers first; this one catches a lost answer.
+            trial_timeout: timeout + Duration::from_secs(5),
+            limits: Limits {
+                failures_in_a_row_max: args.max_failures,
+            },
+            stop: progress::stop_flag(),
+        },
+    };
+    let actors = system.block_on(async { Actors::start(config) })?;
+    let bar = progress::run_bar(&started, trials.len() as u32);
+    let shown = bar.clone();
+    let span = tracing::info_span!("run", run = started.run, object = started.object.as_str());
+    let report = system.block_on(engram_life::drive(
+        &actors,
+        started.clone(),
+        trials,
+        1, // the external protocol has no attempts to ask for
+        span,
+        Box::new(move |status| progress::show(&shown, status)),
+    ));
     bar.finish_and_clear();
-    match ending {
-        Ending::Finished => finish(store, &started, &mut opt, args.json),
-        Ending::Interrupted | Ending::TooManyFailures(_) => {
-            let why = match ending {
-                Ending::TooManyFailures(n) => format!("{n} consecutive trials failed"),
-                _ => "interrupted".to_string(),
-            };
+    actors.stop();
+    match report?.ending {
+        Ending::Finished(finished) => {
+            print_finished(&started, &finished, args.json);
+            Ok(ExitCode::SUCCESS)
+        }
+        Ending::Stopped(stop) => {
             if args.json {
                 println!(
                     "{}",
-                    json!({"run": started.run, "status": "stopped", "reason": why, "next_iteration": opt.next_iteration()})
+                    json!({"run": started.run, "status": "stopped", "reason": stop.to_string()})
                 );
             }
             eprintln!(
-                "run {} stopped ({why}) after iteration {}; the log is consistent. Continue with:\n  engram optimize --resume {} --evaluator {:?}",
-                started.run,
-                opt.next_iteration(),
-                started.run,
-                args.evaluator
+                "run {} stopped ({stop}); the log is consistent. Continue with:\n  engram optimize --resume {} --evaluator {:?}",
+                started.run, started.run, args.evaluator
             );
-            Ok(ExitCode::from(if matches!(ending, Ending::Interrupted) {
-                130
-            } else {
-                1
+            Ok(ExitCode::from(match stop {
+                Stop::Interrupted => 130,
+                Stop::TooManyFailures(_) => 1,
             }))
         }
     }
@@ -162,49 +176,15 @@ fn start_run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<RunStarted> {
         direction,
         parallel: args.parallel,
         transferred: Vec::new(),
+        arm: String::new(),
+        heap_seed: RunStarted::default_heap_seed(seed),
     };
     store.append(&Event::RunStarted(started.clone()))?;
     eprintln!("run {run} on {} started (seed {seed})", started.object);
     Ok(started)
 }
 
-fn evaluate_batch(
-    boxes: &mut [BlackBox],
-    space: &ParamSpace,
-    batch: &[Proposal],
-) -> Vec<(Reply, Duration)> {
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = batch
-            .iter()
-            .zip(boxes.iter_mut())
-            .map(|(p, bb)| {
-                let params = space.to_physical(&p.unit);
-                scope.spawn(move || {
-                    let t = Instant::now();
-                    let reply = bb.evaluate(p.iteration, &params);
-                    (reply, t.elapsed())
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().unwrap_or((
-                    Reply::Failed("evaluation thread panicked".into()),
-                    Duration::ZERO,
-                ))
-            })
-            .collect()
-    })
-}
-
-fn finish(
-    store: &Store,
-    started: &RunStarted,
-    opt: &mut Optimizer,
-    as_json: bool,
-) -> anyhow::Result<ExitCode> {
-    let finished = runner::finish(store, started, opt)?;
+fn print_finished(started: &RunStarted, finished: &RunFinished, as_json: bool) {
     if as_json {
         println!(
             "{}",
@@ -241,5 +221,4 @@ fn finish(
         }
         print!("{}", table.render());
     }
-    Ok(ExitCode::SUCCESS)
 }

@@ -16,11 +16,6 @@ use crate::table::Table;
 /// How clouds are compared (re-exported for the commands).
 pub use engram_similarity::compare::{Comparer, Descriptor, Method, CLOUD_POINTS};
 
-/// The model shipped with the repository.
-pub fn default_model() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("models/pointnet.safetensors")
-}
-
 /// The classes for training: the procedural families plus every catalogue part.
 fn training_classes() -> Vec<(String, ClassSampler)> {
     let mut classes = train::procedural_classes();
@@ -115,7 +110,7 @@ pub fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
 
 /// `engram similarity finetune`: a new head on the catalogue parts, early layers frozen.
 pub fn finetune(
-    model: &Path,
+    source: &crate::model::ModelSource,
     out: &Path,
     minutes: f64,
     steps: usize,
@@ -132,6 +127,18 @@ pub fn finetune(
         seconds_max: minutes * 60.0,
         seed,
         ..TrainConfig::default()
+    };
+    // Fine-tuning reads its start from a file: the shipped weights go to one first.
+    let shipped_copy;
+    let model: &Path = match crate::model::path_of(source) {
+        Some(p) => p,
+        None => {
+            shipped_copy = std::env::temp_dir()
+                .join(format!("engram-shipped-{}.safetensors", std::process::id()));
+            std::fs::write(&shipped_copy, crate::model::SHIPPED)
+                .with_context(|| format!("writing {}", shipped_copy.display()))?;
+            &shipped_copy
+        }
     };
     let (varmap, _, report) = train::finetune(model, &classes, &cfg, &mut |step, loss| {
         if step % 10 == 0 {

@@ -10,9 +10,9 @@ use std::time::Instant;
 
 use actix::prelude::*;
 use engram_bus::payload::MAX_PARAMS;
-use engram_bus::{Bus, BusError, Publisher, Subscription, Text, Topic, TrialRequest, TrialResult};
+use engram_bus::{Bus, BusError, Publisher, Subscription, Topic, TrialRequest, TrialResult};
 use engram_events::ParamSpace;
-use engram_robot::{Grasp, Grasped, Reply, RobotActor};
+use engram_robot_actor::{Evaluation, Grasp, Grasped, RobotActor};
 
 /// The evaluator actor.
 pub struct EvaluatorActor {
@@ -35,6 +35,10 @@ impl EvaluatorActor {
         }
     }
 }
+
+/// Most grasp attempts one request may ask for: a count from shared memory is capped
+/// before anything is allocated for it.
+pub const ATTEMPTS_MAX: u32 = 1000;
 
 /// A request taken from the bus.
 #[derive(Debug, Clone, Copy, Message)]
@@ -66,8 +70,11 @@ pub fn to_grasp(r: &TrialRequest, space: &ParamSpace) -> Result<Grasp, String> {
             i, space.params[i].name
         ));
     }
-    if r.attempts == 0 {
-        return Err("the request asks for 0 attempts".into());
+    if r.attempts == 0 || r.attempts > ATTEMPTS_MAX {
+        return Err(format!(
+            "the request asks for {} attempts (1..={ATTEMPTS_MAX})",
+            r.attempts
+        ));
     }
     Ok(Grasp {
         object: object.to_string(),
@@ -81,15 +88,7 @@ pub fn to_grasp(r: &TrialRequest, space: &ParamSpace) -> Result<Grasp, String> {
 }
 
 fn failed(r: &TrialRequest, why: &str, wall_us: u64) -> TrialResult {
-    TrialResult {
-        request: r.request,
-        run: r.run,
-        iteration: r.iteration,
-        status: TrialResult::FAILED,
-        failure: Text::new(why),
-        wall_us,
-        ..TrialResult::default()
-    }
+    TrialResult::answer(r, &Evaluation::failed(why), wall_us, 0)
 }
 
 impl Actor for EvaluatorActor {
@@ -111,30 +110,12 @@ impl Handler<Trial> for EvaluatorActor {
             }
         };
         Box::pin(self.robot.send(grasp).into_actor(self).map(move |res, act, _| {
-            let wall_us = t.elapsed().as_micros() as u64;
+            let wall_us = micros(t.elapsed());
             let result = match res {
-                Ok(Grasped { reply, robot_time }) => match reply {
-                    Reply::Score {
-                        score,
-                        attempts,
-                        successes,
-                    } => TrialResult {
-                        request: r.request,
-                        run: r.run,
-                        iteration: r.iteration,
-                        status: TrialResult::OK,
-                        score,
-                        attempts,
-                        successes,
-                        wall_us,
-                        robot_us: robot_time.as_micros() as u64,
-                        failure: Text::default(),
-                    },
-                    Reply::Failed(why) => TrialResult {
-                        robot_us: robot_time.as_micros() as u64,
-                        ..failed(&r, &why, wall_us)
-                    },
-                },
+                Ok(Grasped {
+                    evaluation,
+                    robot_time,
+                }) => TrialResult::answer(&r, &evaluation, wall_us, micros(robot_time)),
                 Err(e) => failed(&r, &format!("the robot is gone: {e}"), wall_us),
             };
             tracing::debug!(parent: &span, score = result.score, status = result.status, "evaluated");
@@ -143,27 +124,43 @@ impl Handler<Trial> for EvaluatorActor {
     }
 }
 
-/// Starts a robot with `backend` on a thread of its own and an evaluator driving it on
-/// `arbiter`;
-/// `node_name` names the evaluator on the bus. Returns once it is listening.
+fn micros(d: std::time::Duration) -> u64 {
+    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
+}
+
+/// Starts `robots` robots with `backend` (each on a thread of its own: that many trials
+/// are evaluated at once) and an evaluator driving them on `arbiter`; `node_name` names
+/// the evaluator on the bus. Returns once it is listening.
 pub fn start(
-    backend: engram_robot::Backend,
+    backend: engram_robot_actor::Backend,
+    robots: usize,
     space: ParamSpace,
     node_name: &str,
     arbiter: &ArbiterHandle,
 ) -> Result<Addr<EvaluatorActor>, BusError> {
-    let robot = engram_robot::start(backend);
+    let robot = engram_robot_actor::start(backend, robots);
     let name = node_name.to_string();
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let addr = EvaluatorActor::start_in_arbiter(arbiter, move |ctx| {
         // The ports are made here, on the actor's thread.
         let ports = Bus::join(&name).and_then(|bus| {
             let p = bus.publisher::<TrialResult>(Topic::TrialResult)?;
-            let sub = engram_bus::subscribe(
+            let me = ctx.address();
+            let sub = engram_bus::subscribe::<TrialRequest>(
                 &format!("{name}-requests"),
                 Topic::TrialRequest,
-                ctx.address().recipient(),
-                |r: &TrialRequest| Some(Trial(*r)),
+                move |_, r| match me.try_send(Trial(*r)) {
+                    Ok(()) => true,
+                    Err(SendError::Full(_)) => {
+                        tracing::warn!(
+                            run = r.run,
+                            iteration = r.iteration,
+                            "evaluator mailbox full: request dropped"
+                        );
+                        true
+                    }
+                    Err(SendError::Closed(_)) => false,
+                },
             )?;
             Ok((p, bus, sub))
         });

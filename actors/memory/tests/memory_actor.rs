@@ -6,7 +6,7 @@ use std::time::Duration;
 use actix::prelude::*;
 use engram_bus::{Bus, Committed, Topic};
 use engram_events::{Event, ObjectObserved, ObjectSource};
-use engram_memory::{Append, Read};
+use engram_memory_actor::{Append, Read};
 use engram_store::Store;
 
 fn observed(name: &str) -> Event {
@@ -27,7 +27,8 @@ fn appends_are_answered_with_seqs_and_announced_and_the_store_has_them_all() {
     let system = actix_rt::System::new();
     let arbiter = Arbiter::new();
     let store = Store::open(dir.path()).unwrap();
-    let memory = system.block_on(async { engram_memory::start(store, true, &arbiter.handle()) });
+    let memory =
+        system.block_on(async { engram_memory_actor::start(store, true, &arbiter.handle()) });
     let (first, second, names) = system.block_on(async {
         let a = memory
             .send(Append(vec![observed("a")]))

@@ -10,23 +10,8 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::Duration;
 
+use engram_events::Evaluation;
 use serde_json::Value;
-
-/// What one evaluation returned.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Reply {
-    /// A finite score.
-    Score {
-        /// The score.
-        score: f64,
-        /// Attempts the black box reports (0 if it does not).
-        attempts: u32,
-        /// Successes among them.
-        successes: u32,
-    },
-    /// The evaluation failed, for this reason.
-    Failed(String),
-}
 
 /// A running evaluator process.
 pub struct BlackBox {
@@ -113,33 +98,33 @@ impl BlackBox {
     }
 
     /// Evaluates one parameter vector; never panics, never hangs past the timeout.
-    pub fn evaluate(&mut self, trial: u32, params: &[f64]) -> Reply {
+    pub fn evaluate(&mut self, trial: u32, params: &[f64]) -> Evaluation {
         let reply = self.exchange(trial, params);
-        if matches!(reply, Reply::Failed(_)) {
+        if matches!(reply, Evaluation::Failed(_)) {
             self.child = None; // kill; a fresh child serves the next trial
         }
         reply
     }
 
-    fn exchange(&mut self, trial: u32, params: &[f64]) -> Reply {
+    fn exchange(&mut self, trial: u32, params: &[f64]) -> Evaluation {
         if self.child.is_none() {
             match self.start() {
                 Ok(c) => self.child = Some(c),
-                Err(e) => return Reply::Failed(e),
+                Err(e) => return Evaluation::Failed(e),
             }
         }
         let Some(running) = self.child.as_mut() else {
-            return Reply::Failed("evaluator not running".into());
+            return Evaluation::Failed("evaluator not running".into());
         };
         let request = serde_json::json!({ "trial": trial, "params": params });
         if let Err(e) = writeln!(running.stdin, "{request}").and_then(|()| running.stdin.flush()) {
-            return Reply::Failed(format!("evaluator stopped reading its input: {e}"));
+            return Evaluation::Failed(format!("evaluator stopped reading its input: {e}"));
         }
         match running.lines.recv_timeout(self.timeout) {
             Ok(Ok(line)) => parse_reply(&line),
-            Ok(Err(e)) => Reply::Failed(format!("reading the evaluator's output: {e}")),
+            Ok(Err(e)) => Evaluation::Failed(format!("reading the evaluator's output: {e}")),
             Err(RecvTimeoutError::Timeout) => {
-                Reply::Failed(format!("no answer within {:?}", self.timeout))
+                Evaluation::Failed(format!("no answer within {:?}", self.timeout))
             }
             Err(RecvTimeoutError::Disconnected) => {
                 let status = running
@@ -147,7 +132,7 @@ impl BlackBox {
                     .wait()
                     .map(|s| s.to_string())
                     .unwrap_or_else(|e| e.to_string());
-                Reply::Failed(format!("evaluator exited without answering ({status})"))
+                Evaluation::Failed(format!("evaluator exited without answering ({status})"))
             }
         }
     }
@@ -162,25 +147,25 @@ fn short(line: &str) -> String {
 }
 
 /// Parses one reply line of the protocol.
-pub fn parse_reply(line: &str) -> Reply {
+pub fn parse_reply(line: &str) -> Evaluation {
     let value: Value = match serde_json::from_str(line.trim()) {
         Ok(v) => v,
         Err(_) if line.contains("NaN") || line.contains("Infinity") => {
-            return Reply::Failed(format!("score is not a finite number: {}", short(line)))
+            return Evaluation::Failed(format!("score is not a finite number: {}", short(line)))
         }
-        Err(e) => return Reply::Failed(format!("not a JSON reply ({e}): {}", short(line))),
+        Err(e) => return Evaluation::Failed(format!("not a JSON reply ({e}): {}", short(line))),
     };
     if let Some(error) = value.get("error") {
         let message = error
             .as_str()
             .map_or_else(|| error.to_string(), str::to_string);
-        return Reply::Failed(format!("evaluator error: {}", short(&message)));
+        return Evaluation::Failed(format!("evaluator error: {}", short(&message)));
     }
     let Some(score) = value.get("score").and_then(Value::as_f64) else {
-        return Reply::Failed(format!("reply has no numeric \"score\": {}", short(line)));
+        return Evaluation::Failed(format!("reply has no numeric \"score\": {}", short(line)));
     };
     if !score.is_finite() {
-        return Reply::Failed(format!("score {score} is not finite"));
+        return Evaluation::Failed(format!("score {score} is not finite"));
     }
     let count = |key: &str| {
         value
@@ -191,9 +176,11 @@ pub fn parse_reply(line: &str) -> Reply {
     let (attempts, successes) = match (count("attempts"), count("successes")) {
         (Some(a), Some(s)) if s <= a => (a, s),
         (None, None) => (0, 0),
-        _ => return Reply::Failed(format!("inconsistent attempts/successes: {}", short(line))),
+        _ => {
+            return Evaluation::Failed(format!("inconsistent attempts/successes: {}", short(line)))
+        }
     };
-    Reply::Score {
+    Evaluation::Score {
         score,
         attempts,
         successes,
@@ -208,7 +195,7 @@ mod tests {
     fn replies_are_parsed_or_named() {
         assert_eq!(
             parse_reply(r#"{"score": 60.0, "attempts": 15, "successes": 9}"#),
-            Reply::Score {
+            Evaluation::Score {
                 score: 60.0,
                 attempts: 15,
                 successes: 9
@@ -216,14 +203,14 @@ mod tests {
         );
         assert_eq!(
             parse_reply(r#"{"score": 1}"#),
-            Reply::Score {
+            Evaluation::Score {
                 score: 1.0,
                 attempts: 0,
                 successes: 0
             }
         );
         let failed = |line: &str| match parse_reply(line) {
-            Reply::Failed(why) => why,
+            Evaluation::Failed(why) => why,
             other => panic!("{line} gave {other:?}"),
         };
         assert!(failed(r#"{"error": "gripper jammed"}"#).contains("gripper jammed"));

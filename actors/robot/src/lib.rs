@@ -1,13 +1,16 @@
 //! The robot actor: turns "grasp with these parameters, K times" into outcomes.
 //!
-//! Two backends behind one message ([`Grasp`]): the simulated bin-picking cell
-//! ([`Backend::Sim`], one tracing span per attempt) and an external process
+//! Three backends behind one message ([`Grasp`]): the simulated bin-picking cell
+//! ([`Backend::Sim`], one tracing span per attempt), an external process
 //! ([`Backend::External`]) speaking the JSON-lines protocol of `engram optimize`, so a
-//! real robot or another simulator can take the cell's place. The robot is a
-//! `SyncActor` on its own thread: physics never blocks an arbiter.
+//! real robot or another simulator can take the cell's place, and a function
+//! ([`Backend::Function`], synthetic black boxes for demos and tests). The robot is a
+//! `SyncActor`: physics never blocks an arbiter, and [`start`] runs as many robots as
+//! trials may be out at once, each with its own backend (its own child process).
 
 pub mod external;
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
@@ -15,10 +18,14 @@ use engram_sim::eval::{summarise, Session, SimConfig};
 use engram_sim::gripper::Outcome;
 use engram_sim::pipeline::GraspParams;
 
-pub use external::{split_command, BlackBox, CommandError, Reply};
+pub use engram_events::Evaluation;
+pub use external::{split_command, BlackBox, CommandError};
+
+/// A synthetic black box: one evaluation of one grasp job.
+pub type GraspFn = Arc<dyn Fn(&Grasp) -> Evaluation + Send + Sync>;
 
 /// Where grasps are carried out.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone)]
 pub enum Backend {
     /// The simulated cell.
     Sim(SimConfig),
@@ -29,11 +36,28 @@ pub enum Backend {
         /// How long one evaluation may take.
         timeout: Duration,
     },
+    /// A function of the grasp job (deterministic given its seed).
+    Function(GraspFn),
+}
+
+impl std::fmt::Debug for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Backend::Sim(c) => f.debug_tuple("Sim").field(c).finish(),
+            Backend::External { argv, timeout } => f
+                .debug_struct("External")
+                .field("argv", argv)
+                .field("timeout", timeout)
+                .finish(),
+            Backend::Function(_) => f.write_str("Function(..)"),
+        }
+    }
 }
 
 enum Worker {
     Sim(SimConfig),
     External(BlackBox),
+    Function(GraspFn),
 }
 
 /// The robot actor.
@@ -49,6 +73,7 @@ impl RobotActor {
             Backend::External { argv, timeout } => {
                 Worker::External(BlackBox::new(argv.clone(), *timeout))
             }
+            Backend::Function(f) => Worker::Function(f.clone()),
         };
         RobotActor { worker }
     }
@@ -82,21 +107,21 @@ pub struct Grasp {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Grasped {
     /// The score, or why there is none.
-    pub reply: Reply,
+    pub evaluation: Evaluation,
     /// The robot's own working time.
     pub robot_time: Duration,
 }
 
-fn sim_grasp(config: &SimConfig, g: &Grasp) -> Reply {
+fn sim_grasp(config: &SimConfig, g: &Grasp) -> Evaluation {
     let Some(part) = engram_sim::parts::part(&g.object) else {
-        return Reply::Failed(format!(
+        return Evaluation::Failed(format!(
             "the simulated cell has no part {:?} (see `engram sim parts`)",
             g.object
         ));
     };
     let params = match GraspParams::from_unit(&g.unit_params) {
         Ok(p) => p,
-        Err(e) => return Reply::Failed(e.to_string()),
+        Err(e) => return Evaluation::Failed(e.to_string()),
     };
     let mut session = Session::new(part, config, g.seed);
     let mut attempts = Vec::with_capacity(g.attempts as usize);
@@ -111,7 +136,7 @@ fn sim_grasp(config: &SimConfig, g: &Grasp) -> Reply {
         attempts.push(a);
     }
     let e = summarise(attempts, session.steps);
-    Reply::Score {
+    Evaluation::Score {
         score: e.score,
         attempts: e.attempts.len() as u32,
         successes: e.successes,
@@ -130,18 +155,20 @@ impl Handler<Grasp> for RobotActor {
         );
         let _enter = span.enter();
         let t = Instant::now();
-        let reply = match &mut self.worker {
+        let evaluation = match &mut self.worker {
             Worker::Sim(config) => sim_grasp(config, &g),
             Worker::External(bb) => bb.evaluate(g.trial, &g.params),
+            Worker::Function(f) => f(&g),
         };
         MessageResult(Grasped {
-            reply,
+            evaluation,
             robot_time: t.elapsed(),
         })
     }
 }
 
-/// Starts the robot on a thread of its own.
-pub fn start(backend: Backend) -> Addr<RobotActor> {
-    SyncArbiter::start(1, move || RobotActor::new(&backend))
+/// Starts `robots` robots (at least one), each on a thread of its own with its own
+/// backend; a grasp job goes to whichever is free.
+pub fn start(backend: Backend, robots: usize) -> Addr<RobotActor> {
+    SyncArbiter::start(robots.max(1), move || RobotActor::new(&backend))
 }

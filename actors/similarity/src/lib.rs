@@ -1,15 +1,405 @@
-//! Visual similarity: which known object does a new one look like?
+//! The similarity actor: registers objects in the semantic memory and names the most
+//! similar known object.
 //!
-//! The pure parts — clouds ([`cloud`]), PointNet ([`pointnet`], [`fused`], [`train`]),
-//! the baselines ([`baseline`]) and comparison ([`compare`]) — know nothing of actors;
-//! [`actor`] is the thin similarity actor around them.
-#![deny(missing_docs)]
+//! Clouds come as messages ([`Observe`]) or through shared memory on
+//! `engram/vision/cloud`, from a camera or an external vision process. A cloud from the
+//! bus is checked where it lies (length, limits, finite coordinates), prepared straight
+//! from shared memory, registered (`ObjectObserved` + `EmbeddingComputed`, through the
+//! memory actor), compared with every other known object, and answered on
+//! `engram/similarity/nearest`. A bad cloud is refused with a logged reason and an
+//! answer saying why; the actor keeps running.
 
-pub mod actor;
-pub mod baseline;
-pub mod cloud;
-pub mod compare;
-pub mod dataset;
-pub mod fused;
-pub mod pointnet;
-pub mod train;
+use std::ops::Range;
+
+use actix::prelude::*;
+use engram_bus::{Bus, BusError, NearestAnswer, Publisher, Subscription, Text, Topic};
+use engram_events::{cloud_digest, EmbeddingComputed, Event, ObjectObserved, ObjectSource};
+use engram_memory_actor::{Append, MemoryActor, Read};
+use engram_store::SemanticMemory;
+
+use engram_similarity::cloud;
+
+pub mod cloud_check;
+pub use cloud_check::{check, CloudLimits, CloudRejected};
+use engram_similarity::compare::{Comparer, Descriptor, CLOUD_POINTS};
+
+/// The similarity actor.
+pub struct SimilarityActor {
+    comparer: Comparer,
+    memory: Addr<MemoryActor>,
+    // Dropped in this order: the clouds' thread, the publisher, its node.
+    _clouds: Option<Subscription>,
+    answers: Option<(Publisher<NearestAnswer>, Bus)>,
+}
+
+impl Actor for SimilarityActor {
+    type Context = Context<Self>;
+}
+
+/// Register `object` with this cloud (raw or prepared) unless the semantic memory
+/// already holds the same cloud for it. Answers with the events' seqs (`None`: known).
+#[derive(Debug, Message)]
+#[rtype(result = "Result<Option<Range<u64>>, String>")]
+pub struct Observe {
+    /// The object's name.
+    pub object: String,
+    /// Its cloud.
+    pub cloud: Vec<[f32; 3]>,
+    /// Where it came from.
+    pub source: ObjectSource,
+}
+
+/// The known object most similar to `object` (itself excluded), among `among` if given.
+#[derive(Debug, Message)]
+#[rtype(result = "Result<Option<(String, f32)>, String>")]
+pub struct Nearest {
+    /// The object (must be in the semantic memory).
+    pub object: String,
+    /// Only these candidates, if given.
+    pub among: Option<Vec<String>>,
+}
+
+/// A cloud taken from the bus, checked and prepared, or refused.
+#[derive(Debug, Message)]
+#[rtype(result = "()")]
+pub enum FromBus {
+    /// Accepted.
+    Cloud {
+        /// The sender's frame.
+        frame: u64,
+        /// The object's name.
+        object: String,
+        /// Points received.
+        received: usize,
+        /// The prepared cloud (normalised, resampled).
+        prepared: Vec<[f32; 3]>,
+    },
+    /// Refused.
+    Refused {
+        /// The sender's frame.
+        frame: u64,
+        /// The object's name, if readable.
+        object: Option<String>,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl SimilarityActor {
+    fn registration(
+        &self,
+        object: &str,
+        raw: &[[f32; 3]],
+        source: ObjectSource,
+    ) -> Result<Vec<Event>, String> {
+        let prepared = cloud::prepare(raw, CLOUD_POINTS, 0).map_err(|e| e.to_string())?;
+        let mut events = vec![Event::ObjectObserved(ObjectObserved {
+            object: object.to_string(),
+            source,
+            cloud_digest: cloud_digest(&prepared),
+            cloud: prepared.clone(),
+        })];
+        if let Some(vector) = self.comparer.embedding(&prepared) {
+            events.push(Event::EmbeddingComputed(EmbeddingComputed {
+                object: object.to_string(),
+                model_id: self.comparer.model_id().to_string(),
+                vector,
+            }));
+        }
+        Ok(events)
+    }
+
+    /// The descriptor of a semantic entry: its stored embedding when this comparer's
+    /// model made one, else described afresh from its cloud.
+    fn describe(&self, semantic: &SemanticMemory, name: &str) -> Option<Descriptor> {
+        let e = semantic.object(name)?;
+        if let Some(stored) = e.embeddings.get(self.comparer.model_id()) {
+            return Some(Descriptor::Vector(stored.vector.clone()));
+        }
+        if e.cloud.len() < cloud::CLOUD_POINTS_MIN {
+            return None;
+        }
+        self.comparer.describe(&e.cloud).ok()
+    }
+
+    fn nearest_in(
+        &self,
+        semantic: &SemanticMemory,
+        object: &str,
+        among: Option<&[String]>,
+    ) -> Result<Option<(String, f32)>, String> {
+        let mine = self
+            .describe(semantic, object)
+            .ok_or_else(|| format!("{object} has no usable cloud in the semantic memory"))?;
+        let mut best: Option<(String, f32)> = None;
+        for name in semantic.objects().keys() {
+            if name == object || among.is_some_and(|a| !a.contains(name)) {
+                continue;
+            }
+            let Some(theirs) = self.describe(semantic, name) else {
+                continue;
+            };
+            let d = self.comparer.distance(&mine, &theirs);
+            if best.as_ref().is_none_or(|(_, bd)| d < *bd) {
+                best = Some((name.clone(), d));
+            }
+        }
+        Ok(best)
+    }
+
+    fn answer(&self, a: NearestAnswer) {
+        if let Some((p, _)) = &self.answers {
+            if let Err(e) = p.send(a) {
+                tracing::warn!("publishing the answer to frame {}: {e}", a.frame);
+            }
+        }
+    }
+}
+
+fn semantic(
+    memory: &Addr<MemoryActor>,
+) -> impl std::future::Future<Output = Result<SemanticMemory, String>> {
+    let read = memory.send(Read::new(|store| {
+        store.with_memories(|m| m.semantic().clone())
+    }));
+    async move {
+        match read.await {
+            Ok(Ok(s)) => Ok(s),
+            Ok(Err(e)) => Err(e.to_string()),
+            Err(_) => Err("the memory actor is gone".to_string()),
+        }
+    }
+}
+
+async fn register(
+    memory: Addr<MemoryActor>,
+    object: String,
+    digest: u64,
+    events: Vec<Event>,
+) -> Result<Option<Range<u64>>, String> {
+    let known = semantic(&memory).await?;
+    if known.object(&object).and_then(|e| e.cloud_digest) == Some(digest) {
+        return Ok(None);
+    }
+    match memory.send(Append(events)).await {
+        Ok(Ok(done)) => Ok(Some(done.seqs)),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(_) => Err("the memory actor is gone".into()),
+    }
+}
+
+fn digest_of(events: &[Event]) -> u64 {
+    match events.first() {
+        Some(Event::ObjectObserved(o)) => o.cloud_digest,
+        _ => 0,
+    }
+}
+
+impl Handler<Observe> for SimilarityActor {
+    type Result = ResponseFuture<Result<Option<Range<u64>>, String>>;
+
+    fn handle(&mut self, msg: Observe, _ctx: &mut Self::Context) -> Self::Result {
+        let events = self.registration(&msg.object, &msg.cloud, msg.source);
+        let memory = self.memory.clone();
+        Box::pin(async move {
+            let events = events?;
+            register(memory, msg.object, digest_of(&events), events).await
+        })
+    }
+}
+
+impl Handler<Nearest> for SimilarityActor {
+    type Result = ResponseActFuture<Self, Result<Option<(String, f32)>, String>>;
+
+    fn handle(&mut self, msg: Nearest, _ctx: &mut Self::Context) -> Self::Result {
+        Box::pin(
+            semantic(&self.memory)
+                .into_actor(self)
+                .map(move |s, act, _| act.nearest_in(&s?, &msg.object, msg.among.as_deref())),
+        )
+    }
+}
+
+impl Handler<FromBus> for SimilarityActor {
+    type Result = ResponseActFuture<Self, ()>;
+
+    fn handle(&mut self, msg: FromBus, _ctx: &mut Self::Context) -> Self::Result {
+        let (frame, object, received, prepared) = match msg {
+            FromBus::Refused {
+                frame,
+                object,
+                reason,
+            } => {
+                tracing::warn!(
+                    frame,
+                    object = object.as_deref().unwrap_or("?"),
+                    "refused a cloud from {}: {reason}",
+                    Topic::VisionCloud.service()
+                );
+                self.answer(NearestAnswer {
+                    frame,
+                    status: NearestAnswer::REJECTED,
+                    distance: f32::NAN,
+                    object: Text::new(object.as_deref().unwrap_or("")),
+                    reason: Text::new(&reason),
+                    ..NearestAnswer::default()
+                });
+                return Box::pin(actix::fut::ready(()));
+            }
+            FromBus::Cloud {
+                frame,
+                object,
+                received,
+                prepared,
+            } => (frame, object, received, prepared),
+        };
+        let source = ObjectSource::Vision {
+            publisher: Topic::VisionCloud.service().to_string(),
+        };
+        let events = self.registration(&object, &prepared, source);
+        let memory = self.memory.clone();
+        let name = object.clone();
+        let work = async move {
+            let events = events?;
+            let seqs = register(memory.clone(), name, digest_of(&events), events).await?;
+            let s = semantic(&memory).await?;
+            Ok::<_, String>((seqs, s))
+        };
+        Box::pin(work.into_actor(self).map(move |res, act, _| {
+            let answer = res.and_then(|(seqs, s)| {
+                let nearest = act.nearest_in(&s, &object, None)?;
+                Ok((seqs, nearest))
+            });
+            match answer {
+                Ok((seqs, nearest)) => {
+                    let registered_seq = seqs.map_or(0, |r| r.end.saturating_sub(1));
+                    let (near, d) = nearest.clone().unwrap_or((String::new(), f32::NAN));
+                    tracing::info!(
+                        frame,
+                        object = object.as_str(),
+                        points = received,
+                        nearest = near.as_str(),
+                        distance = d,
+                        "registered a cloud from the bus"
+                    );
+                    act.answer(NearestAnswer {
+                        frame,
+                        registered_seq,
+                        distance: d,
+                        status: NearestAnswer::OK,
+                        object: Text::new(&object),
+                        nearest: Text::new(&near),
+                        reason: Text::default(),
+                    });
+                }
+                Err(reason) => {
+                    tracing::warn!(
+                        frame,
+                        object = object.as_str(),
+                        "could not register a cloud: {reason}"
+                    );
+                    act.answer(NearestAnswer {
+                        frame,
+                        status: NearestAnswer::REJECTED,
+                        distance: f32::NAN,
+                        object: Text::new(&object),
+                        reason: Text::new(&reason),
+                        ..NearestAnswer::default()
+                    });
+                }
+            }
+        }))
+    }
+}
+
+/// Where the similarity actor listens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Listen {
+    /// Messages only.
+    Messages,
+    /// Messages, and clouds on `engram/vision/cloud` within these limits.
+    Bus(CloudLimits),
+}
+
+/// Starts the similarity actor on `arbiter`. Returns once its ports are up.
+pub fn start(
+    comparer: Comparer,
+    memory: Addr<MemoryActor>,
+    listen: Listen,
+    arbiter: &ArbiterHandle,
+) -> Result<Addr<SimilarityActor>, BusError> {
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let addr = SimilarityActor::start_in_arbiter(arbiter, move |ctx| {
+        let ports = match listen {
+            Listen::Messages => Ok(None),
+            Listen::Bus(limits) => Bus::join("engram-similarity").and_then(|bus| {
+                let p = bus.publisher::<NearestAnswer>(Topic::SimilarityNearest)?;
+                let me = ctx.address();
+                let sub = engram_bus::subscribe::<engram_bus::Clouds>(
+                    "engram-similarity-clouds",
+                    Topic::VisionCloud,
+                    move |header, points| {
+                        let message = (|| {
+                            let frame = header.frame;
+                            let refused = |reason: String| FromBus::Refused {
+                                frame,
+                                object: header.name().map(str::to_string),
+                                reason,
+                            };
+                            let object = match check(header, points, limits) {
+                                Ok(o) => o.to_string(),
+                                Err(e) => return Some(refused(e.to_string())),
+                            };
+                            // Prepared straight from shared memory: the only copy is the
+                            // resampled cloud.
+                            Some(match cloud::prepare(points, CLOUD_POINTS, 0) {
+                                Ok(prepared) => FromBus::Cloud {
+                                    frame,
+                                    object,
+                                    received: points.len(),
+                                    prepared,
+                                },
+                                Err(e) => refused(e.to_string()),
+                            })
+                        })();
+                        match message.map(|m| me.try_send(m)) {
+                            None | Some(Ok(())) => true,
+                            Some(Err(SendError::Full(_))) => {
+                                tracing::warn!("similarity mailbox full: cloud dropped");
+                                true
+                            }
+                            Some(Err(SendError::Closed(_))) => false,
+                        }
+                    },
+                )?;
+                Ok(Some((p, bus, sub)))
+            }),
+        };
+        let (clouds, answers) = match ports {
+            Ok(Some((p, bus, sub))) => (Some(sub), Some((p, bus))),
+            Ok(None) => (None, None),
+            Err(e) => {
+                let _ = ready_tx.send(Err(e));
+                ctx.stop();
+                return SimilarityActor {
+                    comparer,
+                    memory,
+                    _clouds: None,
+                    answers: None,
+                };
+            }
+        };
+        let _ = ready_tx.send(Ok(()));
+        SimilarityActor {
+            comparer,
+            memory,
+            _clouds: clouds,
+            answers,
+        }
+    });
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(addr),
+        Ok(Err(e)) => Err(e),
+        Err(_) => Err(BusError::Thread(Topic::VisionCloud.service().into())),
+    }
+}

@@ -49,6 +49,8 @@ pub fn samples() -> Vec<Event> {
                 unit_params: vec![0.25, 0.75],
                 final_mean: 66.5,
             }],
+            arm: "transfer".into(),
+            heap_seed: 99,
         }),
         Event::TrialEvaluated(TrialEvaluated {
             run: 3,

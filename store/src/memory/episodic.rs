@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use bincode::{Decode, Encode};
-use engram_events::{Event, RunId};
+use engram_events::{Event, RunId, SpaceDigest};
 
 use crate::projection::Projection;
 
@@ -14,6 +14,11 @@ pub struct EpisodicRun {
     pub object: Option<String>,
     /// Seq of the `RunStarted` event.
     pub started_seq: Option<u64>,
+    /// The digest of the run's parameter space (from `RunStarted`): only a run on the
+    /// same space may be resumed by, or lend parameters to, another driver.
+    pub space: Option<SpaceDigest>,
+    /// The run's experiment arm (from `RunStarted`; empty: none).
+    pub arm: String,
     /// Seqs of the run's `TrialEvaluated` events, in log order.
     pub trial_seqs: Vec<u64>,
     /// Seq of the `RunFinished` event, once the run has ended.
@@ -51,6 +56,16 @@ impl EpisodicMemory {
             .map(|(id, r)| (*id, r))
     }
 
+    /// The runs made on `object` in the parameter space `space`, in id order.
+    pub fn runs_in<'a>(
+        &'a self,
+        object: &'a str,
+        space: SpaceDigest,
+    ) -> impl Iterator<Item = (RunId, &'a EpisodicRun)> {
+        self.runs_of(object)
+            .filter(move |(_, r)| r.space == Some(space))
+    }
+
     /// The smallest run id not yet used.
     pub fn next_run_id(&self) -> RunId {
         self.runs.keys().next_back().map_or(0, |last| last + 1)
@@ -64,7 +79,7 @@ impl EpisodicMemory {
 
 impl Projection for EpisodicMemory {
     const NAME: &'static str = "episodic";
-    const VERSION: u32 = 1;
+    const VERSION: u32 = 2;
 
     fn apply(&mut self, seq: u64, event: &Event) {
         match event {
@@ -72,6 +87,8 @@ impl Projection for EpisodicMemory {
                 let run = self.runs.entry(e.run).or_default();
                 run.object = Some(e.object.clone());
                 run.started_seq = Some(seq);
+                run.space = Some(e.space.digest());
+                run.arm = e.arm.clone();
             }
             Event::TrialEvaluated(e) => self.runs.entry(e.run).or_default().trial_seqs.push(seq),
             Event::RunFinished(e) => {

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use bincode::{Decode, Encode};
-use engram_events::{Event, RunId};
+use engram_events::{Event, RunId, SpaceDigest};
 
 use crate::projection::Projection;
 
@@ -14,6 +14,11 @@ pub struct ProceduralEntry {
     pub run: RunId,
     /// Seq of its `RunFinished` event.
     pub seq: u64,
+    /// The digest of the run's parameter space: its parameters mean something only to a
+    /// run on the same space.
+    pub space: Option<SpaceDigest>,
+    /// The run's experiment arm (empty: none).
+    pub arm: String,
     /// Recommended parameters, unit cube.
     pub best_unit_params: Vec<f64>,
     /// Recommended parameters, physical units.
@@ -34,6 +39,8 @@ pub struct ProceduralEntry {
 #[derive(Debug, Clone, PartialEq, Default, Encode, Decode)]
 pub struct ProceduralMemory {
     by_object: BTreeMap<String, Vec<ProceduralEntry>>,
+    /// Space and arm of every started run, for the entries of its `RunFinished`.
+    started: BTreeMap<RunId, (SpaceDigest, String)>,
 }
 
 impl ProceduralMemory {
@@ -46,14 +53,34 @@ impl ProceduralMemory {
     pub fn ranked(&self, object: &str) -> &[ProceduralEntry] {
         self.by_object.get(object).map_or(&[], Vec::as_slice)
     }
+
+    /// The ranked entries of `object` from runs on the parameter space `space`.
+    pub fn ranked_in(
+        &self,
+        object: &str,
+        space: SpaceDigest,
+    ) -> impl Iterator<Item = &ProceduralEntry> {
+        self.ranked(object)
+            .iter()
+            .filter(move |e| e.space == Some(space))
+    }
 }
 
 impl Projection for ProceduralMemory {
     const NAME: &'static str = "procedural";
-    const VERSION: u32 = 1;
+    const VERSION: u32 = 2;
 
     fn apply(&mut self, seq: u64, event: &Event) {
+        if let Event::RunStarted(e) = event {
+            self.started
+                .insert(e.run, (e.space.digest(), e.arm.clone()));
+            return;
+        }
         let Event::RunFinished(e) = event else { return };
+        let (space, arm) = match self.started.get(&e.run) {
+            Some((space, arm)) => (Some(*space), arm.clone()),
+            None => (None, String::new()),
+        };
         let Some(final_mean) = e.final_mean() else {
             return;
         };
@@ -62,6 +89,8 @@ impl Projection for ProceduralMemory {
         entries.push(ProceduralEntry {
             run: e.run,
             seq,
+            space,
+            arm,
             best_unit_params: e.best_unit_params.clone(),
             best_params: e.best_params.clone(),
             predicted: e.predicted,

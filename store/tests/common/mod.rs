@@ -84,6 +84,8 @@ pub fn lifelong_log(seed: u64, runs: u64, trials_per_run: u32) -> Vec<Event> {
             direction: Direction::Maximize,
             parallel: 1,
             transferred: vec![],
+            arm: String::new(),
+            heap_seed: 0,
         }));
         for i in 0..trials_per_run {
             events.push(trial(&mut rng, run, i, Phase::Infill, 9));

@@ -1,0 +1,451 @@
+//! The ask/tell state machine of one run. Its state is a fold over the run's trials:
+//! every proposal is a pure function of the configuration (seed included), the
+//! iteration, and the outcomes told before it, so replaying a run's trial events and
+//! asking again continues exactly where an interrupted run stopped.
+
+use std::collections::BTreeMap;
+
+use engram_events::{Direction, Evaluation, InfillKind, Phase, TrialEvaluated};
+
+use super::acquisition::{Acquisition, Criterion};
+use super::cmaes;
+use super::config::{BatchStrategy, BoConfig};
+use super::gp::{Gp, GpError};
+use super::lhs::maximin_lhs;
+use super::rng::{Purpose, Rng};
+
+/// What went wrong between the optimiser and its caller.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BoError {
+    /// `tell` for an iteration that was not asked or was told already.
+    #[error("trial {0} is not pending")]
+    NotPending(u32),
+    /// A replayed trial is not the next iteration.
+    #[error("replayed trial {got} out of order: expected iteration {expected}")]
+    OutOfOrder {
+        /// Next iteration.
+        expected: u32,
+        /// Iteration replayed.
+        got: u32,
+    },
+    /// A replayed trial's phase disagrees with the budget.
+    #[error("trial {iteration} has phase {got:?}, the budget says {expected:?}")]
+    WrongPhase {
+        /// The trial.
+        iteration: u32,
+        /// Phase from the budget.
+        expected: Phase,
+        /// Phase recorded.
+        got: Phase,
+    },
+    /// A point of the wrong dimension or outside the unit cube.
+    #[error("trial {iteration}: parameters are not a point of [0, 1]^{dim}")]
+    BadPoint {
+        /// The trial.
+        iteration: u32,
+        /// The dimension.
+        dim: usize,
+    },
+    /// A score that is NaN or infinite (report a failure instead).
+    #[error("trial {iteration}: score {score} is not finite")]
+    NotFinite {
+        /// The trial.
+        iteration: u32,
+        /// The score.
+        score: f64,
+    },
+    /// The surrogate could not be built.
+    #[error("surrogate: {0}")]
+    Model(#[from] GpError),
+}
+
+/// A point to evaluate next.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Proposal {
+    /// Its iteration (0-based position in the run), the id to `tell` with.
+    pub iteration: u32,
+    /// The phase it belongs to.
+    pub phase: Phase,
+    /// The point in the unit cube.
+    pub unit: Vec<f64>,
+}
+
+/// One told trial.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// Iteration.
+    pub iteration: u32,
+    /// Phase.
+    pub phase: Phase,
+    /// Point in the unit cube.
+    pub unit: Vec<f64>,
+    /// Score, or `None` if the evaluation failed.
+    pub score: Option<f64>,
+}
+
+/// The run's recommendation: the evaluated point with the best posterior mean.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recommendation {
+    /// The point.
+    pub unit: Vec<f64>,
+    /// The model's predicted score there (`None` without a model).
+    pub predicted: Option<f64>,
+}
+
+/// One BO run as an ask/tell state machine.
+#[derive(Debug, Clone)]
+pub struct Optimizer {
+    config: BoConfig,
+    design: Vec<Vec<f64>>,
+    observations: Vec<Observation>,
+    pending: BTreeMap<u32, Vec<f64>>,
+    next_iteration: u32,
+    recommendation: Option<Recommendation>,
+    /// Display only: the best posterior mean of the model behind the latest proposal.
+    latest_best_mean: Option<f64>,
+}
+
+impl Optimizer {
+    /// A new run: draws the maximin LHS and appends the transferred points to it.
+    pub fn new(config: BoConfig) -> Optimizer {
+        let n_lhs = config.budget.init as usize - config.transferred.len();
+        let mut rng = Rng::stream(config.seed, Purpose::Design, 0);
+        let mut design = maximin_lhs(n_lhs, config.dim, &mut rng);
+        design.extend(config.transferred.iter().cloned());
+        Optimizer {
+            config,
+            design,
+            observations: Vec::new(),
+            pending: BTreeMap::new(),
+            next_iteration: 0,
+            recommendation: None,
+            latest_best_mean: None,
+        }
+    }
+
+    /// A run rebuilt from its recorded trials, in log order: the fold that resumes it.
+    pub fn resume<'a>(
+        config: BoConfig,
+        trials: impl IntoIterator<Item = &'a TrialEvaluated>,
+    ) -> Result<Optimizer, BoError> {
+        let mut opt = Optimizer::new(config);
+        for t in trials {
+            opt.replay(t)?;
+        }
+        Ok(opt)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &BoConfig {
+        &self.config
+    }
+
+    /// The initial design (LHS points, then transferred points).
+    pub fn design(&self) -> &[Vec<f64>] {
+        &self.design
+    }
+
+    /// Every told trial, in the order told.
+    pub fn observations(&self) -> &[Observation] {
+        &self.observations
+    }
+
+    /// The iteration the next `ask` will get.
+    pub fn next_iteration(&self) -> u32 {
+        self.next_iteration
+    }
+
+    /// Proposals asked but not yet told.
+    pub fn pending(&self) -> impl Iterator<Item = (u32, &[f64])> {
+        self.pending.iter().map(|(i, x)| (*i, x.as_slice()))
+    }
+
+    /// The best predicted score of the latest model (for progress displays; not part of
+    /// the run's state, so `None` right after a resume until the next model is fitted).
+    pub fn best_predicted(&self) -> Option<f64> {
+        self.latest_best_mean
+    }
+
+    /// Whether every trial of the budget has been told.
+    pub fn is_finished(&self) -> bool {
+        self.next_iteration >= self.config.budget.total() && self.pending.is_empty()
+    }
+
+    /// The phase of iteration `it` under this run's budget.
+    pub fn phase_of(&self, it: u32) -> Phase {
+        let b = self.config.budget;
+        let n_lhs = b.init - self.config.transferred.len() as u32;
+        if it < n_lhs {
+            Phase::Init
+        } else if it < b.init {
+            Phase::Transfer
+        } else if it < b.init + b.infill {
+            Phase::Infill
+        } else {
+            Phase::Final
+        }
+    }
+
+    /// Scores of the final evaluations told so far.
+    pub fn final_scores(&self) -> Vec<f64> {
+        self.observations
+            .iter()
+            .filter(|o| o.phase == Phase::Final)
+            .filter_map(|o| o.score)
+            .collect()
+    }
+
+    fn to_min(&self, score: f64) -> f64 {
+        match self.config.direction {
+            Direction::Maximize => -score,
+            Direction::Minimize => score,
+        }
+    }
+
+    /// Successful observations before the final phase, as (points, minimisation values).
+    fn model_data(&self) -> (Vec<Vec<f64>>, Vec<f64>) {
+        self.observations
+            .iter()
+            .filter(|o| o.phase != Phase::Final)
+            .filter_map(|o| o.score.map(|s| (o.unit.clone(), self.to_min(s))))
+            .unzip()
+    }
+
+    /// The next point to evaluate, or `None` once the whole budget has been asked.
+    pub fn ask(&mut self) -> Result<Option<Proposal>, BoError> {
+        let it = self.next_iteration;
+        if it >= self.config.budget.total() {
+            return Ok(None);
+        }
+        let phase = self.phase_of(it);
+        let unit = match phase {
+            Phase::Init | Phase::Transfer => self.design[it as usize].clone(),
+            Phase::Infill => {
+                let (unit, best_mean) = self.infill_point(it)?;
+                self.latest_best_mean = best_mean.or(self.latest_best_mean);
+                unit
+            }
+            Phase::Final => {
+                let rec = self.recommendation()?;
+                self.latest_best_mean = rec.predicted.or(self.latest_best_mean);
+                rec.unit
+            }
+        };
+        self.pending.insert(it, unit.clone());
+        self.next_iteration += 1;
+        Ok(Some(Proposal {
+            iteration: it,
+            phase,
+            unit,
+        }))
+    }
+
+    /// Up to `q` proposals to evaluate at once (fewer at the end of the budget). Infill
+    /// points after the first treat the earlier pending ones by the batch strategy.
+    pub fn ask_batch(&mut self, q: usize) -> Result<Vec<Proposal>, BoError> {
+        let mut out = Vec::with_capacity(q);
+        for _ in 0..q {
+            match self.ask()? {
+                Some(p) => out.push(p),
+                None => break,
+            }
+        }
+        Ok(out)
+    }
+
+    /// Reports the evaluation of a pending proposal (a failure consumes the iteration
+    /// but never reaches the model).
+    pub fn tell(&mut self, iteration: u32, evaluation: &Evaluation) -> Result<(), BoError> {
+        if let Evaluation::Score { score, .. } = evaluation {
+            if !score.is_finite() {
+                return Err(BoError::NotFinite {
+                    iteration,
+                    score: *score,
+                });
+            }
+        }
+        let unit = self
+            .pending
+            .remove(&iteration)
+            .ok_or(BoError::NotPending(iteration))?;
+        self.observations.push(Observation {
+            iteration,
+            phase: self.phase_of(iteration),
+            unit,
+            score: evaluation.value(),
+        });
+        Ok(())
+    }
+
+    /// Folds one recorded trial into the state, as if it had been asked and told.
+    pub fn replay(&mut self, trial: &TrialEvaluated) -> Result<(), BoError> {
+        let expected = self.next_iteration;
+        if trial.iteration != expected || !self.pending.is_empty() {
+            return Err(BoError::OutOfOrder {
+                expected,
+                got: trial.iteration,
+            });
+        }
+        let phase = self.phase_of(expected);
+        if trial.phase != phase {
+            return Err(BoError::WrongPhase {
+                iteration: expected,
+                expected: phase,
+                got: trial.phase,
+            });
+        }
+        if trial.unit_params.len() != self.config.dim
+            || trial.unit_params.iter().any(|v| !(0.0..=1.0).contains(v))
+        {
+            return Err(BoError::BadPoint {
+                iteration: expected,
+                dim: self.config.dim,
+            });
+        }
+        if phase == Phase::Final && self.recommendation.is_none() {
+            // The recorded final point is authoritative; its prediction is recomputed
+            // lazily by `recommendation`.
+            let predicted = self.predict_at(&trial.unit_params)?;
+            self.recommendation = Some(Recommendation {
+                unit: trial.unit_params.clone(),
+                predicted,
+            });
+        }
+        self.pending.insert(expected, trial.unit_params.clone());
+        self.next_iteration += 1;
+        self.tell(expected, &trial.evaluation())
+    }
+
+    fn final_model(&self) -> Result<Option<Gp>, BoError> {
+        let (x, y) = self.model_data();
+        if x.len() < 2 {
+            return Ok(None);
+        }
+        let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
+        Ok(Some(Gp::fit(&x, &y, &self.config.gp, &mut rng)?))
+    }
+
+    fn predict_at(&self, unit: &[f64]) -> Result<Option<f64>, BoError> {
+        Ok(self.final_model()?.map(|gp| {
+            let m = gp.predict(unit).mean;
+            self.to_min(m) // to_min is its own inverse
+        }))
+    }
+
+    /// The recommended point: among evaluated points, the one with the best posterior
+    /// mean (mlrMBO's `best.predicted`), fixed once the final phase begins.
+    pub fn recommendation(&mut self) -> Result<Recommendation, BoError> {
+        if let Some(r) = &self.recommendation {
+            return Ok(r.clone());
+        }
+        let (x, y) = self.model_data();
+        let rec = match self.final_model()? {
+            Some(gp) => {
+                let means = gp.predict_many(&x);
+                let (i, m) = means
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| a.1.mean.total_cmp(&b.1.mean))
+                    .map(|(i, p)| (i, p.mean))
+                    .unwrap_or((0, 0.0));
+                Recommendation {
+                    unit: x[i].clone(),
+                    predicted: Some(self.to_min(m)),
+                }
+            }
+            None => Recommendation {
+                // Without a model: the best observed point, or the design's first.
+                unit: y
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| a.1.total_cmp(b.1))
+                    .map_or_else(
+                        || {
+                            self.design
+                                .first()
+                                .cloned()
+                                .unwrap_or_else(|| vec![0.5; self.config.dim])
+                        },
+                        |(i, _)| x[i].clone(),
+                    ),
+                predicted: None,
+            },
+        };
+        if self.next_iteration >= self.config.budget.init + self.config.budget.infill {
+            self.recommendation = Some(rec.clone());
+        }
+        Ok(rec)
+    }
+
+    fn criterion(&self) -> Criterion {
+        match self.config.infill {
+            InfillKind::Eqi => Criterion::Eqi {
+                beta: self.config.beta,
+                paper_compat: false,
+            },
+            InfillKind::EqiPaperCompat => Criterion::Eqi {
+                beta: self.config.beta,
+                paper_compat: true,
+            },
+            InfillKind::Ei => Criterion::Ei,
+            InfillKind::ConfidenceBound => Criterion::ConfidenceBound {
+                kappa: self.config.kappa,
+            },
+        }
+    }
+
+    /// Fits the model, adds pending points by the batch strategy, maximises the
+    /// criterion by CMA-ES starting from the best point so far.
+    fn infill_point(&self, it: u32) -> Result<(Vec<f64>, Option<f64>), BoError> {
+        let mut rng = Rng::stream(self.config.seed, Purpose::Proposal, u64::from(it));
+        let (mut x, mut y) = self.model_data();
+        let d = self.config.dim;
+        if x.len() < 2 {
+            return Ok(((0..d).map(|_| rng.uniform()).collect(), None));
+        }
+        let best = y
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, _)| x[i].clone())
+            .unwrap_or_else(|| vec![0.5; d]);
+        let mut gp = match Gp::fit(&x, &y, &self.config.gp, &mut rng) {
+            Ok(gp) => gp,
+            // No usable model (degenerate data): explore at random rather than stop.
+            Err(_) => return Ok(((0..d).map(|_| rng.uniform()).collect(), None)),
+        };
+        let best_mean = gp
+            .predict_many(&x)
+            .iter()
+            .map(|p| p.mean)
+            .fold(f64::INFINITY, f64::min);
+        if !self.pending.is_empty() {
+            let y_min = y.iter().copied().fold(f64::INFINITY, f64::min);
+            for p in self.pending.values() {
+                let lie = match self.config.batch {
+                    BatchStrategy::KrigingBeliever => gp.predict(p).mean,
+                    BatchStrategy::ConstantLiar => y_min,
+                };
+                x.push(p.clone());
+                y.push(lie);
+            }
+            gp = Gp::with_hyper(&x, &y, self.config.gp.kernel, gp.hyper().clone())?;
+        }
+        let acquisition = Acquisition::new(&gp, self.criterion(), &x);
+        let mut objective = |pop: &[Vec<f64>]| -> Vec<f64> {
+            acquisition.rank_many(pop).into_iter().map(|v| -v).collect()
+        };
+        let lower = vec![0.0; d];
+        let upper = vec![1.0; d];
+        let result = cmaes::minimize(
+            &mut objective,
+            &best,
+            &lower,
+            &upper,
+            &self.config.cmaes,
+            &mut rng,
+        );
+        let unit = result.x.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+        Ok((unit, Some(self.to_min(best_mean))))
+    }
+}

@@ -1,0 +1,196 @@
+//! The Gaussian process against closed forms and finite differences.
+
+use engram_bo::gp::{profile_log_likelihood, Gp, GpSettings, Hyper};
+use engram_bo::rng::Rng;
+use engram_events::KernelKind;
+
+fn matern32(h: f64, theta: f64) -> f64 {
+    let r = 3f64.sqrt() * h / theta;
+    (1.0 + r) * (-r).exp()
+}
+
+#[test]
+fn two_point_posterior_matches_the_closed_form() {
+    // 1-D, points 0.2 and 0.7, values 1 and 3, θ = 0.5, α = 0.8.
+    let x = vec![vec![0.2], vec![0.7]];
+    let y = [1.0, 3.0];
+    let (theta, alpha) = (0.5, 0.8);
+    let gp = Gp::with_hyper(
+        &x,
+        &y,
+        KernelKind::Matern32,
+        Hyper {
+            theta: vec![theta],
+            alpha,
+        },
+    )
+    .unwrap();
+
+    // By hand, in standardised units: ys = ±1/√2 (mean 2, sd √2).
+    let sd = 2f64.sqrt();
+    let ys = [-1.0 / sd, 1.0 / sd];
+    let r12 = matern32(0.5, theta);
+    let m12 = alpha * r12; // M = [[1, m12], [m12, 1]]
+    let det = 1.0 - m12 * m12;
+    let minv = [[1.0 / det, -m12 / det], [-m12 / det, 1.0 / det]];
+    let minv_one = [minv[0][0] + minv[0][1], minv[1][0] + minv[1][1]];
+    let one_minv_one = minv_one[0] + minv_one[1];
+    let mu = (minv_one[0] * ys[0] + minv_one[1] * ys[1]) / one_minv_one;
+    let z = [ys[0] - mu, ys[1] - mu];
+    let w = [
+        minv[0][0] * z[0] + minv[0][1] * z[1],
+        minv[1][0] * z[0] + minv[1][1] * z[1],
+    ];
+    let v = (z[0] * w[0] + z[1] * w[1]) / 2.0;
+
+    for xs in [0.0, 0.2, 0.45, 0.9] {
+        let r = [
+            alpha * matern32((xs - 0.2f64).abs(), theta),
+            alpha * matern32((xs - 0.7f64).abs(), theta),
+        ];
+        let mean = mu + r[0] * w[0] + r[1] * w[1];
+        let rmr = r[0] * (minv[0][0] * r[0] + minv[0][1] * r[1])
+            + r[1] * (minv[1][0] * r[0] + minv[1][1] * r[1]);
+        let trend = 1.0 - (minv_one[0] * r[0] + minv_one[1] * r[1]);
+        let var = v * (alpha - rmr + trend * trend / one_minv_one);
+        let p = gp.predict(&[xs]);
+        assert!(
+            (p.mean - (2.0 + sd * mean)).abs() < 1e-12,
+            "mean at {xs}: {} vs {}",
+            p.mean,
+            2.0 + sd * mean
+        );
+        assert!((p.sd - sd * var.sqrt()).abs() < 1e-12, "sd at {xs}");
+    }
+    assert!((gp.noise_sd() - sd * (v * (1.0 - alpha)).sqrt()).abs() < 1e-12);
+}
+
+#[test]
+fn a_noise_free_model_interpolates() {
+    let x: Vec<Vec<f64>> = (0..6)
+        .map(|i| vec![i as f64 / 5.0, (i * 7 % 6) as f64 / 5.0])
+        .collect();
+    let y: Vec<f64> = x.iter().map(|p| (3.0 * p[0]).sin() + p[1]).collect();
+    for kernel in [
+        KernelKind::Matern32,
+        KernelKind::Matern52,
+        KernelKind::SquaredExponential,
+    ] {
+        let gp = Gp::with_hyper(
+            &x,
+            &y,
+            kernel,
+            Hyper {
+                theta: vec![0.4, 0.6],
+                alpha: 1.0 - 1e-10,
+            },
+        )
+        .unwrap();
+        for (p, v) in x.iter().zip(&y) {
+            let pred = gp.predict(p);
+            assert!(
+                (pred.mean - v).abs() < 1e-4,
+                "{kernel:?} at {p:?}: {} vs {v}",
+                pred.mean
+            );
+            assert!(pred.sd < 1e-3, "{kernel:?} sd at data {}", pred.sd);
+        }
+    }
+}
+
+#[test]
+fn likelihood_gradient_matches_finite_differences() {
+    let mut rng = Rng::new(3);
+    let x: Vec<Vec<f64>> = (0..15)
+        .map(|_| (0..3).map(|_| rng.uniform()).collect())
+        .collect();
+    let y: Vec<f64> = x
+        .iter()
+        .map(|p| (4.0 * p[0]).cos() + p[1] * p[2] + 0.1 * rng.normal())
+        .collect();
+    for kernel in [
+        KernelKind::Matern32,
+        KernelKind::Matern52,
+        KernelKind::SquaredExponential,
+    ] {
+        let hyper = Hyper {
+            theta: vec![0.3, 0.8, 0.5],
+            alpha: 0.85,
+        };
+        let (_, g_theta, g_alpha) = profile_log_likelihood(&x, &y, kernel, &hyper).unwrap();
+        let f = |h: &Hyper| profile_log_likelihood(&x, &y, kernel, h).unwrap().0;
+        let eps = 1e-6;
+        for (k, g) in g_theta.iter().enumerate() {
+            let (mut up, mut dn) = (hyper.clone(), hyper.clone());
+            up.theta[k] += eps;
+            dn.theta[k] -= eps;
+            let fd = (f(&up) - f(&dn)) / (2.0 * eps);
+            assert!(
+                (fd - g).abs() < 1e-5 * (1.0 + fd.abs()),
+                "{kernel:?} θ{k}: {fd} vs {g}"
+            );
+        }
+        let (mut up, mut dn) = (hyper.clone(), hyper.clone());
+        up.alpha += eps;
+        dn.alpha -= eps;
+        let fd = (f(&up) - f(&dn)) / (2.0 * eps);
+        assert!(
+            (fd - g_alpha).abs() < 1e-5 * (1.0 + fd.abs()),
+            "{kernel:?} α: {fd} vs {g_alpha}"
+        );
+    }
+}
+
+#[test]
+fn mle_finds_short_length_scales_for_relevant_inputs_and_the_noise_level() {
+    let mut rng = Rng::new(11);
+    let x: Vec<Vec<f64>> = (0..60)
+        .map(|_| (0..3).map(|_| rng.uniform()).collect())
+        .collect();
+    // Depends strongly on x0, weakly on x1, not at all on x2; noise sd 0.05.
+    let y: Vec<f64> = x
+        .iter()
+        .map(|p| (6.0 * p[0]).sin() + 0.3 * p[1] + 0.05 * rng.normal())
+        .collect();
+    let gp = Gp::fit(&x, &y, &GpSettings::default(), &mut Rng::new(1)).unwrap();
+    let theta = &gp.hyper().theta;
+    assert!(theta[0] < theta[1] && theta[0] < theta[2], "θ = {theta:?}");
+    assert!(
+        theta[2] > 1.0,
+        "irrelevant input should get a long length-scale: {theta:?}"
+    );
+    let tau = gp.noise_sd();
+    assert!(tau > 0.02 && tau < 0.12, "noise sd {tau}");
+    // The fitted likelihood beats the starting centre.
+    let centre = Hyper {
+        theta: vec![(0.01f64 * 2.0).sqrt(); 3],
+        alpha: 0.9,
+    };
+    let at_centre = profile_log_likelihood(&x, &y, KernelKind::Matern32, &centre)
+        .unwrap()
+        .0;
+    assert!(gp.log_likelihood() > at_centre);
+}
+
+#[test]
+fn bad_data_is_a_typed_error() {
+    let settings = GpSettings::default();
+    let err = Gp::fit(&[vec![0.1]], &[1.0], &settings, &mut Rng::new(0)).unwrap_err();
+    assert!(err.to_string().contains("at least 2"), "{err}");
+    let err = Gp::fit(
+        &[vec![0.1], vec![0.2, 0.3]],
+        &[1.0, 2.0],
+        &settings,
+        &mut Rng::new(0),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("coordinates"), "{err}");
+    let err = Gp::fit(
+        &[vec![0.1], vec![0.2]],
+        &[1.0, f64::NAN],
+        &settings,
+        &mut Rng::new(0),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("not finite"), "{err}");
+}

@@ -1,0 +1,306 @@
+//! Whole runs: quality on a noisy benchmark, determinism, resume, batches, failures.
+
+use engram_bo::rng::Rng;
+use engram_bo::{BatchStrategy, BoConfig, BoError, Evaluation, Optimizer, Proposal};
+use engram_events::{Budget, Direction, InfillKind, Phase, TrialEvaluated};
+
+/// Branin on [−5, 10] × [0, 15]; global minimum 0.397887.
+fn branin(u: &[f64]) -> f64 {
+    let (x, y) = (-5.0 + 15.0 * u[0], 15.0 * u[1]);
+    let pi = std::f64::consts::PI;
+    let b = 5.1 / (4.0 * pi * pi);
+    let c = 5.0 / pi;
+    (y - b * x * x + c * x - 6.0).powi(2) + 10.0 * (1.0 - 1.0 / (8.0 * pi)) * x.cos() + 10.0
+}
+
+fn run_to_end(
+    opt: &mut Optimizer,
+    noise: &mut Rng,
+    f: impl Fn(&[f64]) -> f64,
+    log: &mut Vec<Proposal>,
+) {
+    while let Some(p) = opt.ask().unwrap() {
+        let y = f(&p.unit) + noise.normal();
+        opt.tell(p.iteration, &Evaluation::score(y)).unwrap();
+        log.push(p);
+    }
+}
+
+fn branin_config(seed: u64) -> BoConfig {
+    BoConfig::builder(2)
+        .budget(Budget {
+            init: 10,
+            infill: 25,
+            final_evals: 5,
+        })
+        .direction(Direction::Minimize)
+        .seed(seed)
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn a_seeded_run_on_noisy_branin_lands_near_an_optimum() {
+    let mut regrets = Vec::new();
+    for seed in 0..5 {
+        let mut opt = Optimizer::new(branin_config(seed));
+        run_to_end(&mut opt, &mut Rng::new(seed + 50), branin, &mut Vec::new());
+        let rec = opt.recommendation().unwrap();
+        regrets.push(branin(&rec.unit) - 0.397_887);
+        assert_eq!(opt.final_scores().len(), 5);
+        assert!(opt.observations()[35..]
+            .iter()
+            .all(|o| o.unit == rec.unit && o.phase == Phase::Final));
+    }
+    regrets.sort_by(f64::total_cmp);
+    // Noise sd 1 on a function whose range is ~300: the median recommendation must be
+    // within 1.0 of the optimum (random search with 40 points typically is not).
+    assert!(regrets[2] < 1.0, "regrets {regrets:?}");
+}
+
+fn as_trial(run: u64, p: &Proposal, score: Option<f64>) -> TrialEvaluated {
+    TrialEvaluated {
+        run,
+        iteration: p.iteration,
+        phase: p.phase,
+        unit_params: p.unit.clone(),
+        params: p.unit.clone(),
+        score,
+        attempts: 0,
+        successes: 0,
+        wall_time_us: 0,
+        failure: score.is_none().then(|| "failed".into()),
+    }
+}
+
+#[test]
+fn resuming_after_a_kill_gives_the_uninterrupted_sequence() {
+    let f = |u: &[f64]| branin(u);
+    let mut reference = Vec::new();
+    run_to_end(
+        &mut Optimizer::new(branin_config(9)),
+        &mut Rng::new(1),
+        f,
+        &mut reference,
+    );
+
+    for kill_at in [3usize, 10, 17, 35, 37] {
+        let mut noise = Rng::new(1);
+        let mut opt = Optimizer::new(branin_config(9));
+        let mut recorded = Vec::new();
+        for _ in 0..kill_at {
+            let p = opt.ask().unwrap().unwrap();
+            let y = f(&p.unit) + noise.normal();
+            opt.tell(p.iteration, &Evaluation::score(y)).unwrap();
+            recorded.push(as_trial(0, &p, Some(y)));
+        }
+        // A proposal asked but never evaluated dies with the process.
+        let _lost = opt.ask().unwrap();
+        drop(opt);
+        let mut resumed = Optimizer::resume(branin_config(9), &recorded).unwrap();
+        assert_eq!(resumed.next_iteration() as usize, kill_at);
+        let mut rest = Vec::new();
+        run_to_end(&mut resumed, &mut noise, f, &mut rest);
+        let all: Vec<&Proposal> = reference[..kill_at].iter().chain(&rest).collect();
+        assert_eq!(all.len(), reference.len());
+        for (a, b) in all.iter().zip(&reference) {
+            assert_eq!(
+                **a, *b,
+                "kill at {kill_at}: iteration {} differs",
+                b.iteration
+            );
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_bits() {
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    run_to_end(
+        &mut Optimizer::new(branin_config(4)),
+        &mut Rng::new(2),
+        branin,
+        &mut a,
+    );
+    run_to_end(
+        &mut Optimizer::new(branin_config(4)),
+        &mut Rng::new(2),
+        branin,
+        &mut b,
+    );
+    let bits = |v: &Vec<Proposal>| {
+        v.iter()
+            .flat_map(|p| p.unit.iter().map(|x| x.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(bits(&a), bits(&b));
+}
+
+#[test]
+fn failures_are_not_modelled_and_replay_checks_order() {
+    let mut opt = Optimizer::new(branin_config(3));
+    let mut trials = Vec::new();
+    for i in 0..14 {
+        let p = opt.ask().unwrap().unwrap();
+        let outcome = if i % 4 == 1 {
+            Evaluation::Failed("gripper jammed".into())
+        } else {
+            Evaluation::score(branin(&p.unit))
+        };
+        opt.tell(p.iteration, &outcome).unwrap();
+        trials.push(as_trial(0, &p, outcome.value()));
+    }
+    assert_eq!(
+        opt.observations()
+            .iter()
+            .filter(|o| o.score.is_none())
+            .count(),
+        4
+    );
+    assert!(matches!(
+        opt.tell(2, &Evaluation::score(1.0)),
+        Err(BoError::NotPending(2))
+    ));
+    let p = opt.ask().unwrap().unwrap();
+    assert!(matches!(
+        opt.tell(p.iteration, &Evaluation::score(f64::NAN)),
+        Err(BoError::NotFinite { .. })
+    ));
+    let mut skipped = trials.clone();
+    skipped.remove(5);
+    let err = Optimizer::resume(branin_config(3), &skipped).unwrap_err();
+    assert_eq!(
+        err,
+        BoError::OutOfOrder {
+            expected: 5,
+            got: 6
+        }
+    );
+    let mut wrong = trials.clone();
+    wrong[12].phase = Phase::Final;
+    assert!(matches!(
+        Optimizer::resume(branin_config(3), &wrong),
+        Err(BoError::WrongPhase { .. })
+    ));
+}
+
+#[test]
+fn transferred_points_take_the_last_design_places() {
+    let transferred = vec![vec![0.11, 0.22], vec![0.33, 0.44]];
+    let config = BoConfig::builder(2)
+        .budget(Budget {
+            init: 6,
+            infill: 2,
+            final_evals: 1,
+        })
+        .transferred(transferred.clone())
+        .build()
+        .unwrap();
+    let mut opt = Optimizer::new(config);
+    let phases: Vec<(Phase, Vec<f64>)> = (0..6)
+        .map(|_| {
+            let p = opt.ask().unwrap().unwrap();
+            (p.phase, p.unit)
+        })
+        .collect();
+    assert!(phases[..4].iter().all(|(ph, _)| *ph == Phase::Init));
+    assert_eq!(phases[4], (Phase::Transfer, transferred[0].clone()));
+    assert_eq!(phases[5], (Phase::Transfer, transferred[1].clone()));
+    let err = BoConfig::builder(2)
+        .budget(Budget {
+            init: 1,
+            infill: 0,
+            final_evals: 1,
+        })
+        .transferred(transferred)
+        .build()
+        .unwrap_err();
+    assert!(err.to_string().contains("do not fit"), "{err}");
+}
+
+#[test]
+fn batches_spread_their_points() {
+    for strategy in [BatchStrategy::KrigingBeliever, BatchStrategy::ConstantLiar] {
+        let config = BoConfig::builder(2)
+            .budget(Budget {
+                init: 8,
+                infill: 8,
+                final_evals: 2,
+            })
+            .direction(Direction::Minimize)
+            .batch(strategy)
+            .parallel(4)
+            .build()
+            .unwrap();
+        let mut opt = Optimizer::new(config);
+        for p in opt.ask_batch(8).unwrap() {
+            opt.tell(p.iteration, &Evaluation::score(branin(&p.unit)))
+                .unwrap();
+        }
+        let batch = opt.ask_batch(4).unwrap();
+        assert_eq!(batch.len(), 4);
+        assert!(batch.iter().all(|p| p.phase == Phase::Infill));
+        for i in 0..4 {
+            for j in (i + 1)..4 {
+                let d: f64 = batch[i]
+                    .unit
+                    .iter()
+                    .zip(&batch[j].unit)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum();
+                assert!(d.sqrt() > 1e-3, "{strategy:?}: points {i} and {j} coincide");
+            }
+        }
+    }
+}
+
+#[test]
+fn every_criterion_runs_to_the_end() {
+    for infill in [
+        InfillKind::Eqi,
+        InfillKind::EqiPaperCompat,
+        InfillKind::Ei,
+        InfillKind::ConfidenceBound,
+    ] {
+        let config = BoConfig::builder(3)
+            .budget(Budget {
+                init: 6,
+                infill: 4,
+                final_evals: 2,
+            })
+            .infill(infill)
+            .build()
+            .unwrap();
+        let mut opt = Optimizer::new(config);
+        let mut rng = Rng::new(0);
+        run_to_end(
+            &mut opt,
+            &mut rng,
+            |u| -(u[0] - 0.5).powi(2) - u[1] * u[2],
+            &mut Vec::new(),
+        );
+        assert!(opt.is_finished(), "{infill:?}");
+        assert!(opt.recommendation().unwrap().predicted.is_some());
+    }
+}
+
+#[test]
+fn constant_scores_do_not_crash_the_model() {
+    // Regression: a cell that never succeeds gives all-zero scores; the GP used to fail
+    // with "singular" and stop the run.
+    let config = BoConfig::builder(9)
+        .budget(Budget {
+            init: 4,
+            infill: 3,
+            final_evals: 2,
+        })
+        .build()
+        .unwrap();
+    let mut opt = Optimizer::new(config);
+    while let Some(p) = opt.ask().unwrap() {
+        opt.tell(p.iteration, &Evaluation::score(0.0)).unwrap();
+    }
+    assert!(opt.is_finished());
+    assert_eq!(opt.final_scores(), [0.0, 0.0]);
+}

@@ -1,0 +1,69 @@
+//! The one function that drives a run, and reading an open run back from the log.
+
+use engram_events::{Event, RunId, RunStarted, SpaceDigest, TrialEvaluated};
+use engram_optimizer_actor::{Drive, Progress, RunReport};
+use engram_store::{Record, Store};
+
+use crate::error::LifeError;
+use crate::system::Actors;
+
+/// Drives the run of `started` (resumed after `trials`, its trials already in the log)
+/// to its end or to a clean stop, through the optimizer actor of `actors`: every
+/// command that runs BO goes through here, so a trial takes the same path whoever
+/// starts it.
+pub async fn drive(
+    actors: &Actors,
+    started: RunStarted,
+    trials: Vec<TrialEvaluated>,
+    attempts: u32,
+    span: tracing::Span,
+    progress: Progress,
+) -> Result<RunReport, LifeError> {
+    Ok(actors
+        .optimizer
+        .send(Drive {
+            started,
+            trials,
+            attempts,
+            progress,
+            span,
+        })
+        .await
+        .map_err(|_| LifeError::ActorGone("optimizer"))??)
+}
+
+/// The `RunStarted` and trials of the unfinished run `run`, which must be on the
+/// parameter space `space` when one is given.
+pub fn load_run(
+    store: &Store,
+    run: RunId,
+    space: Option<SpaceDigest>,
+) -> Result<(RunStarted, Vec<TrialEvaluated>), LifeError> {
+    let entry = store
+        .with_memories(|m| m.episodic().run(run).cloned())?
+        .ok_or(LifeError::NoSuchRun(run))?;
+    if entry.finished_seq.is_some() {
+        return Err(LifeError::AlreadyFinished(run));
+    }
+    let seq = entry.started_seq.ok_or(LifeError::NoStart(run))?;
+    let Some(Record {
+        event: Event::RunStarted(started),
+        ..
+    }) = store.get(seq)?
+    else {
+        return Err(LifeError::NoStart(run));
+    };
+    if let Some(expected) = space {
+        let got = started.space.digest();
+        if got != expected {
+            return Err(LifeError::ForeignSpace {
+                run,
+                object: started.object,
+                got,
+                expected,
+            });
+        }
+    }
+    let trials = store.trials(run)?.into_iter().map(|(_, t)| t).collect();
+    Ok((started, trials))
+}

@@ -1,0 +1,156 @@
+//! The plan of a life: its steps, and the configuration of every run it starts.
+
+use engram_events::{
+    Budget, Direction, InfillKind, KernelKind, ParamSpace, RunId, RunStarted, TransferredPoint,
+};
+use engram_rng::Rng;
+
+/// The built-in sequence: like the paper's A, B, C1, C2, D, D′.
+pub const DEFAULT_PARTS: [&str; 6] = [
+    "hex-nut",
+    "l-bracket",
+    "peg",
+    "peg-xl",
+    "bracket",
+    "bracket-vhacd",
+];
+
+/// How one group of runs learns: its name in the log and what it does differently.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arm {
+    /// The label recorded in each run's `RunStarted` (empty: a plain life).
+    pub name: String,
+    /// Parameter sets transferred from the most similar known part (0: cold start).
+    pub transfer_count: usize,
+    /// Infill criterion.
+    pub infill: InfillKind,
+}
+
+impl Arm {
+    /// The arm of a plain life: no label, transfer of `transfer_count` sets, EQI.
+    pub fn plain(transfer_count: usize) -> Arm {
+        Arm {
+            name: String::new(),
+            transfer_count,
+            infill: InfillKind::Eqi,
+        }
+    }
+}
+
+/// One step of a life: this many runs of one part, learned by one arm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// The part.
+    pub part: String,
+    /// Runs wanted.
+    pub runs: u32,
+    /// How they learn.
+    pub arm: Arm,
+}
+
+/// The configuration every run of a life shares.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunPlan {
+    /// The parameter space.
+    pub space: ParamSpace,
+    /// Budget split.
+    pub budget: Budget,
+    /// EQI quantile level β.
+    pub beta: f64,
+    /// Surrogate kernel.
+    pub kernel: KernelKind,
+    /// Trials out at once.
+    pub parallel: u32,
+    /// Seed of the whole life.
+    pub seed: u64,
+}
+
+impl RunPlan {
+    /// The paper's settings on `space`: β = 0.7, Matérn 3/2, one trial at a time.
+    pub fn paper(space: ParamSpace, budget: Budget, seed: u64) -> RunPlan {
+        RunPlan {
+            space,
+            budget,
+            beta: 0.7,
+            kernel: KernelKind::Matern32,
+            parallel: 1,
+            seed,
+        }
+    }
+
+    /// The seed of run `k` of `part`: the same in every arm, so that arm A's run `k`
+    /// of a part shares its design and heap seeds with arm B's run `k` (paired runs).
+    pub fn run_seed(&self, part: &str, k: u32) -> u64 {
+        let name = part.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+        });
+        Rng::derive(Rng::derive(self.seed, name).next_u64(), u64::from(k)).next_u64()
+    }
+
+    /// The first event of run `run`, the `k`-th of `part` in `arm`.
+    pub fn started(
+        &self,
+        run: RunId,
+        part: &str,
+        k: u32,
+        arm: &Arm,
+        transferred: Vec<TransferredPoint>,
+    ) -> RunStarted {
+        let seed = self.run_seed(part, k);
+        RunStarted {
+            run,
+            object: part.to_string(),
+            space: self.space.clone(),
+            budget: self.budget,
+            seed,
+            beta: self.beta,
+            infill: arm.infill,
+            kernel: self.kernel,
+            direction: Direction::Maximize,
+            parallel: self.parallel,
+            transferred,
+            arm: arm.name.clone(),
+            heap_seed: RunStarted::default_heap_seed(seed),
+        }
+    }
+}
+
+/// What a life was asked to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LifeConfig {
+    /// The steps, in the order the robot meets them.
+    pub steps: Vec<Step>,
+    /// Count a step's runs by its arm (label), not by part alone: what experiments that
+    /// learn one part several ways need.
+    pub by_arm: bool,
+    /// Every run's configuration.
+    pub plan: RunPlan,
+    /// Grasp attempts per evaluation.
+    pub attempts: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_k_of_a_part_has_the_same_seeds_in_every_arm() {
+        let plan = RunPlan::paper(crate::grasp_space(), Budget::PAPER, 9);
+        let cold = Arm {
+            name: "cold".into(),
+            transfer_count: 0,
+            infill: InfillKind::Eqi,
+        };
+        let warm = Arm {
+            name: "transfer".into(),
+            transfer_count: 3,
+            infill: InfillKind::Eqi,
+        };
+        let a = plan.started(4, "peg", 2, &cold, vec![]);
+        let b = plan.started(9, "peg", 2, &warm, vec![]);
+        assert_eq!((a.seed, a.heap_seed), (b.seed, b.heap_seed));
+        assert_ne!(a.seed, plan.started(5, "peg", 3, &cold, vec![]).seed);
+        assert_ne!(a.seed, plan.started(5, "hex-nut", 2, &cold, vec![]).seed);
+        assert_eq!((a.arm.as_str(), b.arm.as_str()), ("cold", "transfer"));
+    }
+}
