@@ -113,3 +113,48 @@ fn verify_reports_a_damaged_record_by_seq_and_fails() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("record 20 is corrupt"));
 }
+
+#[test]
+fn a_store_sled_cannot_read_is_salvaged_by_verify_and_export() {
+    // Regression: any damage to sled's files made the whole log unreadable: `verify`
+    // could not name a seq and no export was possible.
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    ok(&data, &["demo", "--runs", "1"]);
+    let total: u64 = ok(&data, &["verify", "--json"])
+        .parse::<serde_json::Value>()
+        .unwrap()["good_records"]
+        .as_u64()
+        .unwrap();
+    let db = data.join("store").join("db");
+    let mut bytes = std::fs::read(&db).unwrap();
+    for b in bytes.iter_mut().take(64) {
+        *b ^= 0xA5;
+    }
+    std::fs::write(&db, &bytes).unwrap();
+    let before = std::fs::read(&db).unwrap();
+    let out = engram(&data, &["verify", "--salvage", "--json"]);
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let readable = report["readable_records"].as_u64().unwrap();
+    assert!(readable > 0, "{report}");
+    assert_eq!(report["acknowledged"], total);
+    let missing: u64 = report["missing"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r[1].as_u64().unwrap() - r[0].as_u64().unwrap())
+        .sum();
+    assert_eq!(readable + missing, total, "{report}");
+    let export = dir.path().join("salvaged.jsonl");
+    ok(
+        &data,
+        &["export", "--salvage", "--out", export.to_str().unwrap()],
+    );
+    let lines = std::fs::read_to_string(&export).unwrap().lines().count() as u64;
+    assert_eq!(lines, readable);
+    assert_eq!(
+        std::fs::read(&db).unwrap(),
+        before,
+        "salvage wrote to the store"
+    );
+}

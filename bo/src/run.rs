@@ -54,7 +54,9 @@ use std::collections::{BTreeMap, VecDeque};
 use std::fmt;
 use std::time::Duration;
 
-use engram_events::{Evaluation, Phase, RunFinished, RunId, RunStarted, TrialEvaluated};
+use engram_events::{
+    Evaluation, Phase, RunFinished, RunId, RunStarted, TrialEvaluated, SCORE_ABS_MAX,
+};
 
 use crate::record::{run_finished, trial_event};
 use crate::rng::{Purpose, Rng};
@@ -349,6 +351,9 @@ impl Run {
             Evaluation::Score { score, .. } if !score.is_finite() => {
                 Evaluation::Failed(format!("the black box reported a non-finite score {score}"))
             }
+            Evaluation::Score { score, .. } if score.abs() > SCORE_ABS_MAX => Evaluation::Failed(
+                format!("the black box reported the score {score:e}, beyond ±{SCORE_ABS_MAX:e}"),
+            ),
             e => e,
         };
         let event = trial_event(&self.started, &proposal, &evaluation, wall);

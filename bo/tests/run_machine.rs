@@ -47,7 +47,10 @@ fn branin(u: &[f64]) -> f64 {
 
 /// Drives a run to its end, answering each batch's orders in reverse (a later result
 /// first), and returns every order handed out and the log it left.
-fn drive(run: &mut Run, score: impl Fn(&Order) -> Evaluation) -> (Vec<Order>, Vec<TrialEvaluated>) {
+fn drive(
+    run: &mut Run,
+    mut score: impl FnMut(&Order) -> Evaluation,
+) -> (Vec<Order>, Vec<TrialEvaluated>) {
     let (mut orders, mut log) = (Vec::new(), Vec::new());
     let mut out: Vec<Order> = Vec::new();
     loop {
@@ -192,4 +195,22 @@ fn a_non_finite_score_is_recorded_as_a_failed_trial() {
         .unwrap();
     assert_eq!(events[0].score, None);
     assert!(events[0].failure.as_deref().unwrap().contains("non-finite"));
+}
+
+#[test]
+fn a_score_beyond_the_bound_is_a_failed_trial_and_the_run_still_finishes() {
+    // Regression: scores of ±1e308 made the GP's prediction NaN, the RunFinished event
+    // was refused, and resuming failed the same way forever.
+    let mut run = Run::resume(started(2, 2, 1), &[], Limits::default()).unwrap();
+    let (_, log) = drive(&mut run, |o| {
+        let i = o.proposal.iteration;
+        if i % 3 == 2 && i < 11 {
+            Evaluation::score(if i % 2 == 0 { 1e308 } else { -1e308 })
+        } else {
+            Evaluation::score(branin(&o.proposal.unit))
+        }
+    });
+    assert!(log
+        .iter()
+        .any(|t| t.failure.as_deref().is_some_and(|f| f.contains("beyond"))));
 }

@@ -13,6 +13,13 @@ pub const PARAMS_MAX: usize = 64;
 pub const CLOUD_POINTS_MAX: usize = 1 << 20;
 /// Longest embedding vector.
 pub const EMBEDDING_DIM_MAX: usize = 1 << 16;
+/// Largest run id: ids are given out counting up from 0, so a larger one can only come
+/// from outside (an import), and leaves room for `id + 1` never to overflow.
+pub const RUN_ID_MAX: u64 = u64::MAX >> 1;
+/// Largest score magnitude a trial or a final evaluation may record: beyond it a black
+/// box is not reporting a grasp rate or a cost but garbage, and the surrogate's
+/// arithmetic (squares, sums) would leave the finite range.
+pub const SCORE_ABS_MAX: f64 = 1e12;
 /// Longest failure reason or abort message, bytes.
 const MESSAGE_BYTES_MAX: usize = 4096;
 
@@ -286,6 +293,13 @@ impl Event {
     /// The store calls this before appending and the envelope after decoding, so an
     /// ill-formed event never enters or leaves the log.
     pub fn validate(&self) -> Result {
+        if let Some(run) = self.run() {
+            if run > RUN_ID_MAX {
+                return Err(ValidationError::Inconsistent(
+                    "run id beyond RUN_ID_MAX (2^63 - 1)",
+                ));
+            }
+        }
         match self {
             Event::ObjectObserved(e) => e.validate(),
             Event::RunStarted(e) => e.validate(),

@@ -116,7 +116,7 @@ fn bad_spaces_name_the_problem() {
 
 fn arb_trial() -> impl Strategy<Value = Event> {
     (
-        any::<u64>(),
+        0..=engram_events::RUN_ID_MAX,
         any::<u32>(),
         prop::collection::vec(0.0f64..=1.0, 1..12),
         prop::option::of(-1e6f64..1e6),
@@ -163,6 +163,14 @@ proptest! {
         if let Ok(rec) = envelope::decode(5, &bytes) {
             prop_assert_eq!(bytes, original, "decoded {:?}", rec.event);
         }
+    }
+
+    /// A run id beyond `RUN_ID_MAX` is refused before anything is written.
+    #[test]
+    fn run_ids_beyond_the_limit_are_refused(event in arb_trial(), extra in 1..=engram_events::RUN_ID_MAX) {
+        let Event::TrialEvaluated(mut t) = event else { unreachable!() };
+        t.run = engram_events::RUN_ID_MAX + extra;
+        prop_assert!(envelope::encode(0, 0, &Event::TrialEvaluated(t)).is_err());
     }
 
     /// Any valid trial survives the round trip exactly.

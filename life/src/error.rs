@@ -29,8 +29,13 @@ pub enum LifeError {
     #[error("unknown part {0:?} (see `engram sim parts`)")]
     UnknownPart(String),
     /// The similarity actor refused.
-    #[error("similarity: {0}")]
-    Similarity(String),
+    #[error("{what}: {source}")]
+    Similarity {
+        /// What was asked.
+        what: String,
+        /// Why it was refused.
+        source: engram_similarity_actor::SimilarityError,
+    },
     /// No such run in the log.
     #[error("there is no run {0} in this log")]
     NoSuchRun(RunId),

@@ -119,7 +119,10 @@ pub async fn live(
             })
             .await
             .map_err(|_| LifeError::ActorGone("similarity"))?
-            .map_err(|e| LifeError::Similarity(format!("registering {name}: {e}")))?;
+            .map_err(|source| LifeError::Similarity {
+                what: format!("registering {name}"),
+                source,
+            })?;
         for k in 0..step.runs {
             let (of, by_arm) = (step.clone(), config.by_arm);
             let runs = actors

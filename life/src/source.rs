@@ -55,8 +55,9 @@ pub async fn transfer_source(
         })
         .await
         .map_err(|_| LifeError::ActorGone("similarity"))?
-        .map_err(|e| {
-            LifeError::Similarity(format!("finding the part most similar to {part}: {e}"))
+        .map_err(|source| LifeError::Similarity {
+            what: format!("finding the part most similar to {part}"),
+            source,
         })?;
     Ok(nearest.map(|(object, distance)| {
         let points = procedural

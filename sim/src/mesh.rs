@@ -30,6 +30,37 @@ pub enum MeshError {
     /// The mesh has no usable triangle.
     #[error("{0}: the mesh has no triangle of non-zero area")]
     Empty(String),
+    /// The file is larger than a mesh file may be.
+    #[error("{path}: larger than {FILE_BYTES_MAX} bytes")]
+    TooLarge {
+        /// The file.
+        path: String,
+    },
+    /// The part would not fit the cell, or is too small for its gripper to see.
+    #[error("{path}: the part is {extent_m:.3e} m across (after scaling); the cell holds parts of {PART_EXTENT_MIN_M} to {PART_EXTENT_MAX_M} m — check --scale")]
+    Size {
+        /// The file.
+        path: String,
+        /// Its largest extent, m.
+        extent_m: f64,
+    },
+}
+
+/// Largest mesh file read, bytes (a path to `/dev/zero` must not fill the memory).
+pub const FILE_BYTES_MAX: u64 = 256 << 20;
+/// Largest part extent the cell holds, m: its bin is 0.24 × 0.18 m.
+pub const PART_EXTENT_MAX_M: f64 = 0.15;
+/// Smallest part extent, m: below it the camera (1 mm pixels) sees nothing.
+pub const PART_EXTENT_MIN_M: f64 = 0.002;
+
+/// Reads at most `max` bytes of `path`; more is an error, whatever the file claims to be.
+pub fn read_capped(path: &Path, max: u64) -> std::io::Result<Option<Vec<u8>>> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(max + 1)
+        .read_to_end(&mut bytes)?;
+    Ok((bytes.len() as u64 <= max).then_some(bytes))
 }
 
 /// A triangle mesh in metres.
@@ -152,10 +183,12 @@ impl TriMesh {
     /// (e.g. 0.001 for millimetre files).
     pub fn load(path: &Path, scale: f32) -> Result<TriMesh, MeshError> {
         let name = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
-            path: name.clone(),
-            source,
-        })?;
+        let bytes = read_capped(path, FILE_BYTES_MAX)
+            .map_err(|source| MeshError::Io {
+                path: name.clone(),
+                source,
+            })?
+            .ok_or_else(|| MeshError::TooLarge { path: name.clone() })?;
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
@@ -168,7 +201,28 @@ impl TriMesh {
         for v in &mut mesh.vertices {
             *v = v.map(|c| c * scale);
         }
-        mesh.check(&name)
+        let mesh = mesh.check(&name)?;
+        let extent_m = mesh.extent_m();
+        if !(PART_EXTENT_MIN_M..=PART_EXTENT_MAX_M).contains(&extent_m) {
+            return Err(MeshError::Size {
+                path: name,
+                extent_m,
+            });
+        }
+        Ok(mesh)
+    }
+
+    /// The largest side of the axis-aligned bounding box, m (computed in f64, so even
+    /// coordinates near `f32::MAX` give a finite answer).
+    pub fn extent_m(&self) -> f64 {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for v in &self.vertices {
+            for k in 0..3 {
+                lo[k] = lo[k].min(f64::from(v[k]));
+                hi[k] = hi[k].max(f64::from(v[k]));
+            }
+        }
+        (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max)
     }
 }
 
@@ -238,7 +292,15 @@ pub fn parse_obj(text: &str, path: &str) -> Result<TriMesh, MeshError> {
 
 /// Parses STL, binary or ASCII.
 pub fn parse_stl(bytes: &[u8], path: &str) -> Result<TriMesh, MeshError> {
-    let looks_ascii = bytes.starts_with(b"solid") && bytes.windows(5).any(|w| w == b"facet");
+    // A binary STL may start with "solid" too: its size, 84 + 50 per triangle counted
+    // in the header, is what tells.
+    let binary_size = bytes
+        .get(80..84)
+        .and_then(|b| b.try_into().ok())
+        .map(|b: [u8; 4]| 84 + 50 * u64::from(u32::from_le_bytes(b)));
+    let looks_ascii = bytes.starts_with(b"solid")
+        && binary_size != Some(bytes.len() as u64)
+        && bytes.windows(5).any(|w| w == b"facet");
     let mut mesh = TriMesh::default();
     if looks_ascii {
         let text = String::from_utf8_lossy(bytes);

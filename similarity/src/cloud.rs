@@ -22,6 +22,12 @@ pub enum CloudError {
         #[source]
         source: std::io::Error,
     },
+    /// The file is larger than a cloud file may be.
+    #[error("{path}: larger than {FILE_BYTES_MAX} bytes")]
+    TooLarge {
+        /// The file.
+        path: String,
+    },
     /// The file is not a cloud in a format we read.
     #[error("{path}: {what}")]
     Malformed {
@@ -120,14 +126,29 @@ fn malformed(path: &str, what: impl Into<String>) -> CloudError {
     }
 }
 
+/// Largest cloud file read, bytes (a path to `/dev/zero` must not fill the memory).
+pub const FILE_BYTES_MAX: u64 = 256 << 20;
+
+/// Reads at most `max` bytes of `path`; `None` when it holds more.
+fn read_capped(path: &Path, max: u64) -> std::io::Result<Option<Vec<u8>>> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(max + 1)
+        .read_to_end(&mut bytes)?;
+    Ok((bytes.len() as u64 <= max).then_some(bytes))
+}
+
 /// Reads a cloud from a `.ply` (ascii or binary little/big endian), `.xyz`, `.txt` or
 /// `.csv` file. Only x, y, z are used.
 pub fn read(path: &Path) -> Result<Vec<[f32; 3]>, CloudError> {
     let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| CloudError::Io {
-        path: name.clone(),
-        source,
-    })?;
+    let bytes = read_capped(path, FILE_BYTES_MAX)
+        .map_err(|source| CloudError::Io {
+            path: name.clone(),
+            source,
+        })?
+        .ok_or_else(|| CloudError::TooLarge { path: name.clone() })?;
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

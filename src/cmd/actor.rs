@@ -1,24 +1,77 @@
-//! `engram actor …` and `engram vision send`: one actor alone in its process, found by
-//! the others through the bus.
+//! `engram actor …`: one actor alone in its process, found by the others through the bus.
 
 use std::path::Path;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use actix::prelude::*;
 use anyhow::Context;
-use engram_bus::{Bus, NearestAnswer, Topic};
+use clap::Subcommand;
+use engram_bus::Topic;
 use engram_events::ObjectSource;
+use engram_robot_actor::Backend;
 use engram_similarity_actor::{CloudLimits, Listen, Observe};
 use engram_store::Store;
-use serde_json::json;
 
 use engram_life::grasp_space;
 use engram_similarity::compare::Comparer;
 
+use super::args::CompareArgs;
 use super::similarity::part_cloud;
 use crate::progress;
+
+/// The actors that can run alone.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// The evaluator and its robot: answers `engram/trial/request` on the bus.
+    Evaluator {
+        /// Use an external black box (JSON lines, as for `engram optimize`) as the robot
+        /// instead of the simulated cell.
+        #[arg(long, value_name = "COMMAND")]
+        external: Option<String>,
+        /// Time limit of one external evaluation.
+        #[arg(long, default_value = "10m", value_parser = humantime::parse_duration)]
+        trial_timeout: Duration,
+    },
+    /// The similarity actor: registers clouds from `engram/vision/cloud` in the semantic
+    /// memory of --data (with its memory actor, the log's single writer) and answers
+    /// on `engram/similarity/nearest`. The catalogue parts are registered first.
+    Similarity {
+        #[command(flatten)]
+        compare: CompareArgs,
+        /// Most points accepted in one cloud.
+        #[arg(long, default_value_t = 1_000_000)]
+        max_points: usize,
+    },
+}
+
+/// `engram actor …`: runs the actor asked for (its memory in the log in `data`) until
+/// stopped.
+pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Evaluator {
+            external,
+            trial_timeout,
+        } => {
+            let backend = match external {
+                Some(command) => Backend::External {
+                    argv: engram_robot_actor::split_command(&command)?,
+                    timeout: trial_timeout,
+                },
+                None => Backend::Sim(engram_sim::eval::SimConfig::default()),
+            };
+            evaluator(backend)
+        }
+        Command::Similarity {
+            compare,
+            max_points,
+        } => {
+            let comparer = compare.comparer(data)?;
+            similarity(super::open(data)?, comparer, max_points)
+        }
+    }
+}
 
 /// Waits until Ctrl-C (or SIGTERM), then stops `arbiters` and waits for them.
 fn serve_until_stopped(system: &actix_rt::SystemRunner, arbiters: Vec<Arbiter>) {
@@ -37,7 +90,7 @@ fn serve_until_stopped(system: &actix_rt::SystemRunner, arbiters: Vec<Arbiter>) 
 }
 
 /// `engram actor evaluator`: the evaluator and its robot, until stopped.
-pub fn evaluator(backend: engram_robot_actor::Backend) -> anyhow::Result<ExitCode> {
+fn evaluator(backend: Backend) -> anyhow::Result<ExitCode> {
     let system = actix_rt::System::new();
     let arbiter = Arbiter::new();
     let handle = arbiter.handle();
@@ -55,7 +108,7 @@ pub fn evaluator(backend: engram_robot_actor::Backend) -> anyhow::Result<ExitCod
 }
 
 /// `engram actor similarity`: registers the catalogue, then every cloud from the bus.
-pub fn similarity(store: Store, comparer: Comparer, max_points: usize) -> anyhow::Result<ExitCode> {
+fn similarity(store: Store, comparer: Comparer, max_points: usize) -> anyhow::Result<ExitCode> {
     let system = actix_rt::System::new();
     let arbiters: Vec<Arbiter> = (0..2).map(|_| Arbiter::new()).collect();
     let (h0, h1) = (arbiters[0].handle(), arbiters[1].handle());
@@ -87,71 +140,4 @@ pub fn similarity(store: Store, comparer: Comparer, max_points: usize) -> anyhow
     );
     serve_until_stopped(&system, arbiters);
     Ok(ExitCode::SUCCESS)
-}
-
-/// `engram vision send`: publishes a cloud and prints the answer to it.
-pub fn send_cloud(
-    name: &str,
-    file: &Path,
-    timeout: Duration,
-    as_json: bool,
-) -> anyhow::Result<ExitCode> {
-    let raw = engram_similarity::cloud::read(file)?;
-    let bus = Bus::join("engram-vision-send")?;
-    let answers = bus.inbox::<NearestAnswer>(Topic::SimilarityNearest)?;
-    let publisher = bus.cloud_publisher(raw.len())?;
-    let frame = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(1, |d| d.as_micros() as u64);
-    let deadline = Instant::now() + timeout;
-    // The subscriber may not be connected yet when this process has just joined:
-    // publish until someone receives it.
-    while publisher.send(frame, name, &raw)? == 0 {
-        anyhow::ensure!(
-            Instant::now() < deadline,
-            "nobody subscribes to {} (is `engram actor similarity` or `engram life --vision` running?)",
-            Topic::VisionCloud.service()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let Some(a) = answers.next(left)? else {
-            anyhow::bail!("no answer to frame {frame} within {timeout:?}");
-        };
-        if a.frame != frame {
-            continue;
-        }
-        let text = |t: &engram_bus::Text| t.get().unwrap_or("").to_string();
-        let ok = a.status == NearestAnswer::OK;
-        if as_json {
-            println!(
-                "{}",
-                json!({
-                    "frame": frame,
-                    "accepted": ok,
-                    "object": text(&a.object),
-                    "nearest": text(&a.nearest),
-                    "distance": if a.distance.is_finite() { Some(a.distance) } else { None },
-                    "registered_seq": a.registered_seq,
-                    "reason": text(&a.reason),
-                })
-            );
-        } else if ok {
-            println!(
-                "{} registered (seq {}); nearest known part: {} (distance {:.4})",
-                text(&a.object),
-                a.registered_seq,
-                text(&a.nearest),
-                a.distance
-            );
-        } else {
-            println!("refused: {}", text(&a.reason));
-        }
-        return Ok(if ok {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::FAILURE
-        });
-    }
 }

@@ -8,6 +8,7 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -17,6 +18,17 @@ use engram_life::system::LocalEvaluator;
 use engram_life::{Actors, SystemConfig};
 use engram_optimizer_actor::OptimizerSettings;
 use engram_robot_actor::{Backend, Grasp};
+
+/// Arguments of `engram demo`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Runs per object.
+    #[arg(long, default_value_t = 2)]
+    runs: u32,
+    /// Seed of the whole session.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
 
 /// SplitMix64: small, seedable, good enough for a demo.
 struct Rng(u64);
@@ -97,7 +109,8 @@ fn evaluate(optimum: &[f64], x: &[f64], seed: u64) -> Evaluation {
 
 /// Writes the session through the actors (the synthetic black box as the robot), then
 /// prints the procedural memory and the verify result.
-pub fn run(data: &Path, runs: u32, seed: u64) -> anyhow::Result<()> {
+pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
+    let Args { runs, seed } = args;
     let store = super::open(data)?;
     let first_seq = store.next_seq();
     let mut rng = Rng(seed);
@@ -202,5 +215,5 @@ pub fn run(data: &Path, runs: u32, seed: u64) -> anyhow::Result<()> {
         "\nverify: {} records, no gaps, every checksum holds",
         report.good_records
     );
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }

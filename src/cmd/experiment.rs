@@ -5,11 +5,12 @@
 //! directory: experiment 2 builds on experiment 1's runs. Experiment 3 scores the
 //! expert's generic parameters and the optimised ones on the same fresh heaps.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context;
+use clap::ValueEnum;
 use engram_events::{Budget, InfillKind};
 use engram_rng::Rng;
 use engram_sim::eval::{evaluate, SimConfig};
@@ -17,21 +18,43 @@ use engram_sim::pipeline::GraspParams;
 use engram_store::Store;
 
 use engram_life::{Arm, LifeConfig, RunPlan, Step};
-use engram_similarity::compare::Comparer;
+use engram_similarity::compare::Method;
 
-use super::life::{self, LifeArgs};
+use super::life::{self, Setup};
+use crate::model;
 use crate::table::{num, Table};
 
-/// Which experiment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Arguments of `engram experiment`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Which experiment.
+    which: Which,
+    /// Minutes-long versions: fewer runs, budget 6,4,2, 4 grasps per evaluation.
+    #[arg(long)]
+    quick: bool,
+    /// Runs per part and arm (default: 3, or 1 with --quick).
+    #[arg(long)]
+    runs: Option<u32>,
+    /// Seed of the experiment.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where experiment 3 writes its table (markdown).
+    #[arg(long, value_name = "DIR", default_value = "report")]
+    out: PathBuf,
+}
+
+/// The experiments of the paper (and one beyond it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Which {
-    /// Cold start on the paper's six objects.
+    /// Experiment 1: cold start on A, B, C1, C2, D, D′ (hex-nut, l-bracket, peg, peg-xl,
+    /// bracket, bracket-vhacd).
     Cold,
-    /// Transfer from the most similar part, after experiment 1.
+    /// Experiment 2: A, B, C1, D again, each with transfer from its most similar part
+    /// (runs experiment 1 first if needed).
     Transfer,
-    /// The expert's parameters against the optimised ones.
+    /// Experiment 3: the expert's generic parameters against the optimised ones.
     Expert,
-    /// EQI vs EI; 0/1/3/5 transferred sets.
+    /// EQI against EI, and transferring 0/1/3/5 sets, on C1 from C2.
     Ablation,
 }
 
@@ -117,16 +140,18 @@ pub fn plan(which: Which, runs: u32) -> Vec<Step> {
     }
 }
 
-/// Runs an experiment.
-pub fn run(
-    store: Store,
-    which: Which,
-    quick: bool,
-    runs: Option<u32>,
-    seed: u64,
-    out: &Path,
-    comparer: Comparer,
-) -> anyhow::Result<ExitCode> {
+/// `engram experiment`: runs (or resumes) an experiment on the log in `data`, comparing
+/// parts with PointNet and the model found for `data`.
+pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
+    let comparer = model::comparer(Method::PointNet, &model::find(None, data)?)?;
+    let store = super::open(data)?;
+    let Args {
+        which,
+        quick,
+        runs,
+        seed,
+        out,
+    } = args;
     let runs = runs.unwrap_or(if quick { 1 } else { 3 });
     let (budget, attempts) = if quick {
         (
@@ -141,9 +166,9 @@ pub fn run(
         (Budget::PAPER, 15)
     };
     if which == Which::Expert {
-        return expert(&store, if quick { 3 } else { 12 }, attempts, out);
+        return expert(&store, if quick { 3 } else { 12 }, attempts, &out);
     }
-    let args = LifeArgs {
+    let setup = Setup {
         config: LifeConfig {
             steps: plan(which, runs),
             by_arm: true,
@@ -156,7 +181,7 @@ pub fn run(
         listen_vision: false,
         trial_timeout: Duration::from_secs(600),
     };
-    life::run(store, args)
+    life::live(store, setup)
 }
 
 fn scores(

@@ -1,12 +1,15 @@
 //! `engram life`: the lifelong loop on the simulated cell — arguments in, the
 //! `engram-life` library does the living, a progress display and a summary out.
 
+use std::path::Path;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
 
+use clap::ValueEnum;
+use engram_events::{Budget, InfillKind};
 use engram_life::system::LocalEvaluator;
-use engram_life::{Actors, LifeConfig, LifeReport, SystemConfig, TimeSplit};
+use engram_life::{Actors, Arm, LifeConfig, LifeReport, RunPlan, Step, SystemConfig, TimeSplit};
 use engram_optimizer_actor::OptimizerSettings;
 use engram_robot_actor::Backend;
 use engram_sim::eval::SimConfig;
@@ -15,12 +18,126 @@ use engram_similarity_actor::{CloudLimits, Listen};
 use engram_store::{ProceduralMemory, Store};
 use serde_json::json;
 
+use super::args::{parse_budget, CompareArgs};
 use super::similarity::part_cloud;
 use crate::progress;
 use crate::table::{num, Table};
 
-/// What `engram life` was asked to do, beyond the life's own configuration.
-pub struct LifeArgs {
+/// Arguments of `engram life`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Parts in order (default: hex-nut, l-bracket, peg, peg-xl, bracket, bracket-vhacd).
+    #[arg(long, value_delimiter = ',', value_name = "A,B,…")]
+    parts: Option<Vec<String>>,
+    /// Runs per part.
+    #[arg(long, default_value_t = 1)]
+    runs: u32,
+    /// Transfer from the most similar known part, or not.
+    #[arg(long, value_enum, default_value_t = TransferArg::Nearest)]
+    transfer: TransferArg,
+    /// Parameter sets transferred.
+    #[arg(long, default_value_t = 3)]
+    transfer_count: usize,
+    /// Budget split init,infill,final.
+    #[arg(long, value_parser = parse_budget)]
+    budget: Option<Budget>,
+    /// Grasp attempts per evaluation.
+    #[arg(long)]
+    attempts: Option<usize>,
+    /// A short demo: 3 parts, budget 8,6,3, 6 attempts per evaluation.
+    #[arg(long)]
+    quick: bool,
+    /// Seed of the whole life.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[command(flatten)]
+    compare: CompareArgs,
+    /// Infill criterion of every run.
+    #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
+    infill: InfillArg,
+    /// Where trials are evaluated: an evaluator in this process, or one started
+    /// elsewhere with `engram actor evaluator` (found through the bus).
+    #[arg(long, value_enum, default_value_t = EvaluatorArg::Local)]
+    evaluator: EvaluatorArg,
+    /// How long to wait for an evaluator's answer before the trial counts as failed.
+    #[arg(long, default_value = "10m", value_parser = humantime::parse_duration)]
+    trial_timeout: Duration,
+    /// Also register clouds that a vision process publishes on `engram/vision/cloud`.
+    #[arg(long)]
+    vision: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Whether a new part starts from a similar part's parameters.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum TransferArg {
+    /// Transfer from the most similar known part.
+    Nearest,
+    /// Cold start.
+    Off,
+}
+
+/// Infill criteria of `life`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum InfillArg {
+    /// Expected quantile improvement (β = 0.7), as the paper.
+    Eqi,
+    /// Expected improvement.
+    Ei,
+}
+
+impl From<InfillArg> for InfillKind {
+    fn from(i: InfillArg) -> Self {
+        match i {
+            InfillArg::Eqi => InfillKind::Eqi,
+            InfillArg::Ei => InfillKind::Ei,
+        }
+    }
+}
+
+/// Where trials are evaluated.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum EvaluatorArg {
+    /// In this process.
+    Local,
+    /// By an `engram actor evaluator` running elsewhere.
+    Remote,
+}
+
+/// What a life does when `--parts`, `--budget` and `--attempts` are not given.
+#[derive(Debug, Clone, Copy)]
+struct Defaults {
+    /// Parts in order.
+    parts: &'static [&'static str],
+    /// Budget of every run.
+    budget: Budget,
+    /// Grasp attempts per evaluation.
+    attempts: usize,
+}
+
+/// A whole life: the paper's parts and budget, 15 grasps per evaluation.
+const FULL: Defaults = Defaults {
+    parts: &engram_life::DEFAULT_PARTS,
+    budget: Budget::PAPER,
+    attempts: 15,
+};
+
+/// `--quick`: a short demo of 3 parts, budget 8,6,3, 6 grasps per evaluation (the
+/// `--quick` help text says so too).
+const QUICK: Defaults = Defaults {
+    parts: &["peg", "hex-nut", "peg-xl"],
+    budget: Budget {
+        init: 8,
+        infill: 6,
+        final_evals: 3,
+    },
+    attempts: 6,
+};
+
+/// A life ready to run, built from the arguments of `life` or `experiment`.
+pub struct Setup {
     /// The life.
     pub config: LifeConfig,
     /// How parts are compared.
@@ -36,13 +153,52 @@ pub struct LifeArgs {
     pub trial_timeout: Duration,
 }
 
+/// `engram life`: builds the life asked for and lives it on the log in `data`.
+pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
+    let defaults = if args.quick { QUICK } else { FULL };
+    let arm = Arm {
+        name: String::new(),
+        transfer_count: match args.transfer {
+            TransferArg::Nearest => args.transfer_count,
+            TransferArg::Off => 0,
+        },
+        infill: args.infill.into(),
+    };
+    let parts = args
+        .parts
+        .unwrap_or_else(|| defaults.parts.iter().map(|p| p.to_string()).collect());
+    let steps = parts
+        .into_iter()
+        .map(|part| Step {
+            part,
+            runs: args.runs,
+            arm: arm.clone(),
+        })
+        .collect();
+    let budget = args.budget.unwrap_or(defaults.budget);
+    let setup = Setup {
+        config: LifeConfig {
+            steps,
+            by_arm: false,
+            plan: RunPlan::paper(engram_life::grasp_space(), budget, args.seed),
+            attempts: args.attempts.unwrap_or(defaults.attempts) as u32,
+        },
+        comparer: args.compare.comparer(data)?,
+        json: args.json,
+        local_evaluator: matches!(args.evaluator, EvaluatorArg::Local),
+        listen_vision: args.vision,
+        trial_timeout: args.trial_timeout,
+    };
+    live(super::open(data)?, setup)
+}
+
 /// The catalogue cloud of a part of the simulated cell, if it has one.
 pub fn catalogue_cloud(name: &str) -> Option<Vec<[f32; 3]>> {
     engram_sim::parts::part(name).map(part_cloud)
 }
 
 /// Runs the life to its end (or to a clean stop on Ctrl-C).
-pub fn run(store: Store, args: LifeArgs) -> anyhow::Result<ExitCode> {
+pub fn live(store: Store, args: Setup) -> anyhow::Result<ExitCode> {
     let system = actix_rt::System::new();
     let listen = if args.listen_vision {
         Listen::Bus(CloudLimits::default())
@@ -209,4 +365,34 @@ fn sd(v: &[f64]) -> Option<f64> {
     }
     let m = v.iter().sum::<f64>() / n as f64;
     Some((v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The help text of the argument `id` of `engram life`.
+    fn help(id: &str) -> String {
+        let command = <Args as clap::Args>::augment_args(clap::Command::new("life"));
+        let text = command
+            .get_arguments()
+            .find(|a| a.get_id() == id)
+            .and_then(|a| a.get_help())
+            .map(ToString::to_string);
+        text.unwrap_or_default()
+    }
+
+    #[test]
+    fn the_help_texts_tell_the_defaults() {
+        assert!(help("parts").contains(&FULL.parts.join(", ")));
+        let b = QUICK.budget;
+        assert!(help("quick").contains(&format!(
+            "{} parts, budget {},{},{}, {} attempts",
+            QUICK.parts.len(),
+            b.init,
+            b.infill,
+            b.final_evals,
+            QUICK.attempts
+        )));
+    }
 }

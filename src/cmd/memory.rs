@@ -1,10 +1,53 @@
 //! `engram memory episodic|procedural|semantic`.
 
+use std::path::Path;
+use std::process::ExitCode;
+
+use clap::ValueEnum;
 use engram_events::{Event, ObjectSource};
 use engram_store::Store;
 use serde_json::{json, Value};
 
 use crate::table::{num, vector, Table};
+
+/// Arguments of `engram memory`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Which memory.
+    kind: Kind,
+    /// Only this object.
+    #[arg(long, value_name = "NAME")]
+    object: Option<String>,
+    /// Episodic: list the trials of this run instead of one line per run.
+    #[arg(long, value_name = "RUN")]
+    run: Option<u64>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The three memories.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Kind {
+    /// Every trial, by object and run.
+    Episodic,
+    /// The best parameters of every finished run, ranked per object.
+    Procedural,
+    /// Objects, their point clouds and embeddings.
+    Semantic,
+}
+
+/// `engram memory`: prints the memory asked for, projected from the log in `data`.
+pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
+    let store = super::open(data)?;
+    let object = args.object.as_deref();
+    match args.kind {
+        Kind::Episodic => episodic(&store, object, args.run, args.json),
+        Kind::Procedural => procedural(&store, object, args.json),
+        Kind::Semantic => semantic(&store, object, args.json),
+    }?;
+    Ok(ExitCode::SUCCESS)
+}
 
 fn print_json(value: &Value) {
     println!("{value}");

@@ -1,6 +1,8 @@
-//! One module per command family; each turns arguments into library calls and prints.
+//! One module per command family; each owns its clap arguments and a `run` that turns
+//! them into library calls and prints.
 
 pub mod actor;
+pub mod args;
 pub mod demo;
 pub mod experiment;
 pub mod life;
@@ -10,6 +12,7 @@ pub mod optimize;
 pub mod report;
 pub mod sim;
 pub mod similarity;
+pub mod vision;
 
 use std::path::Path;
 

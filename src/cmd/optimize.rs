@@ -1,10 +1,11 @@
 //! `engram optimize`: one BO run against an external black box, every trial in the log.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::bail;
+use clap::ValueEnum;
 use engram_bo::run::{Ending, Limits, Stop};
 use engram_bo::BoConfig;
 use engram_events::{
@@ -17,40 +18,104 @@ use engram_robot_actor::{split_command, Backend};
 use engram_store::Store;
 use serde_json::json;
 
+use super::args::parse_budget;
 use crate::progress;
 use crate::table::{num, Table};
 
-/// Everything `engram optimize` was asked to do.
-#[derive(Debug, Clone)]
-pub struct OptimizeArgs {
-    /// Space file (new runs).
-    pub space: Option<PathBuf>,
-    /// Evaluator command line.
-    pub evaluator: String,
-    /// Budget split.
-    pub budget: Budget,
-    /// EQI β.
-    pub beta: f64,
+/// Arguments of `engram optimize`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Parameter space (TOML: `[[param]] name, low, high, unit`).
+    #[arg(long, value_name = "SPACE.toml", required_unless_present = "resume")]
+    space: Option<PathBuf>,
+    /// Command of the black box, speaking JSON lines on stdin/stdout.
+    #[arg(long, value_name = "CMD ARGS…")]
+    evaluator: String,
+    /// Budget split init,infill,final.
+    #[arg(long, default_value = "18,50,12", value_parser = parse_budget)]
+    budget: Budget,
+    /// EQI quantile level β.
+    #[arg(long, default_value_t = 0.7)]
+    beta: f64,
     /// Acquisition function.
-    pub infill: InfillKind,
-    /// Kernel.
-    pub kernel: KernelKind,
-    /// Seed (new runs); `None` draws one from the clock and records it.
-    pub seed: Option<u64>,
-    /// Object name recorded with the run.
-    pub object: String,
-    /// Minimise instead of maximise.
-    pub minimize: bool,
-    /// Final line as JSON.
-    pub json: bool,
-    /// Continue this run instead of starting one.
-    pub resume: Option<RunId>,
-    /// Proposals evaluated at once (that many evaluator processes).
-    pub parallel: u32,
-    /// Consecutive failed trials that stop the run.
-    pub max_failures: u32,
-    /// Seconds to wait for one answer.
-    pub trial_timeout_s: f64,
+    #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
+    infill: InfillArg,
+    /// EQI as mlrMBO computes it (τ for τ², nugget in s), for comparison with the paper.
+    #[arg(long)]
+    paper_compat: bool,
+    /// Kernel of the surrogate.
+    #[arg(long, value_enum, default_value_t = KernelArg::Matern32)]
+    kernel: KernelArg,
+    /// Seed of the run (default: drawn from the clock, recorded in the log).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Name of the object the run tunes for.
+    #[arg(long, default_value = "blackbox", value_name = "NAME")]
+    object: String,
+    /// Minimise the score instead of maximising it.
+    #[arg(long)]
+    minimize: bool,
+    /// Print the result as one JSON line.
+    #[arg(long)]
+    json: bool,
+    /// Continue an interrupted run.
+    #[arg(long, value_name = "RUN", conflicts_with = "space")]
+    resume: Option<RunId>,
+    /// Proposals evaluated at once, each by its own evaluator process.
+    #[arg(long, default_value_t = 1, value_name = "Q")]
+    parallel: u32,
+    /// Consecutive failed trials that stop the run (resumable).
+    #[arg(long, default_value_t = 5)]
+    max_failures: u32,
+    /// Seconds to wait for the evaluator's answer to one trial.
+    #[arg(long, default_value_t = 600.0, value_name = "SECS")]
+    trial_timeout: f64,
+}
+
+/// The acquisition functions `--infill` offers.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum InfillArg {
+    /// Expected Quantile Improvement.
+    Eqi,
+    /// Expected Improvement.
+    Ei,
+    /// Confidence bound.
+    Cb,
+}
+
+/// The surrogate kernels `--kernel` offers.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum KernelArg {
+    /// Matérn 3/2.
+    Matern32,
+    /// Matérn 5/2.
+    Matern52,
+    /// Squared exponential.
+    Gauss,
+}
+
+impl From<KernelArg> for KernelKind {
+    fn from(k: KernelArg) -> Self {
+        match k {
+            KernelArg::Matern32 => KernelKind::Matern32,
+            KernelArg::Matern52 => KernelKind::Matern52,
+            KernelArg::Gauss => KernelKind::SquaredExponential,
+        }
+    }
+}
+
+impl Args {
+    /// The acquisition function asked for: `--infill`, in mlrMBO's form with
+    /// `--paper-compat` (which only EQI has).
+    fn infill_kind(&self) -> anyhow::Result<InfillKind> {
+        Ok(match (self.infill, self.paper_compat) {
+            (InfillArg::Eqi, false) => InfillKind::Eqi,
+            (InfillArg::Eqi, true) => InfillKind::EqiPaperCompat,
+            (_, true) => bail!("--paper-compat applies to --infill eqi only"),
+            (InfillArg::Ei, false) => InfillKind::Ei,
+            (InfillArg::Cb, false) => InfillKind::ConfidenceBound,
+        })
+    }
 }
 
 fn clock_seed() -> u64 {
@@ -59,21 +124,22 @@ fn clock_seed() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// Starts (or resumes) the run and drives it to its end or to a clean stop, through
-/// the actors: the optimizer actor publishes each trial on the bus, an in-process
-/// evaluator hands it to one of `--parallel` robots, each with its own child process.
-pub fn run(store: Store, args: &OptimizeArgs) -> anyhow::Result<ExitCode> {
+/// `engram optimize`: starts (or resumes) the run in the log in `data` and drives it to
+/// its end or to a clean stop, through the actors: the optimizer actor publishes each
+/// trial on the bus, an in-process evaluator hands it to one of `--parallel` robots,
+/// each with its own child process.
+pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
+    let infill = args.infill_kind()?;
+    let store = super::open(data)?;
     let argv = split_command(&args.evaluator)?;
     anyhow::ensure!(args.parallel >= 1, "--parallel must be at least 1");
     anyhow::ensure!(
-        args.trial_timeout_s.is_finite()
-            && args.trial_timeout_s > 0.0
-            && args.trial_timeout_s <= 1e7,
+        args.trial_timeout.is_finite() && args.trial_timeout > 0.0 && args.trial_timeout <= 1e7,
         "--trial-timeout must be a positive number of seconds, at most 10 000 000"
     );
     let (started, trials) = match args.resume {
         Some(run) => engram_life::load_run(&store, run, None)?,
-        None => (start_run(&store, args)?, Vec::new()),
+        None => (start_run(&store, &args, infill)?, Vec::new()),
     };
     if args.resume.is_some() {
         eprintln!(
@@ -84,7 +150,7 @@ pub fn run(store: Store, args: &OptimizeArgs) -> anyhow::Result<ExitCode> {
             started.budget.total()
         );
     }
-    let timeout = Duration::from_secs_f64(args.trial_timeout_s);
+    let timeout = Duration::from_secs_f64(args.trial_timeout);
     let system = actix_rt::System::new();
     let config = SystemConfig {
         store,
@@ -141,12 +207,12 @@ pub fn run(store: Store, args: &OptimizeArgs) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn start_run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<RunStarted> {
+/// Records the start of a new run of `infill`, after validating its whole configuration.
+fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<RunStarted> {
     let Some(path) = &args.space else {
         bail!("--space SPACE.toml is required to start a run (or give --resume RUN)");
     };
     let space = crate::space_file::read(path)?;
-    let infill = args.infill;
     let seed = args.seed.unwrap_or_else(clock_seed);
     let direction = if args.minimize {
         Direction::Minimize
@@ -158,7 +224,7 @@ fn start_run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<RunStarted> {
         .budget(args.budget)
         .beta(args.beta)
         .infill(infill)
-        .kernel(args.kernel)
+        .kernel(args.kernel.into())
         .direction(direction)
         .parallel(args.parallel)
         .seed(seed)
@@ -172,7 +238,7 @@ fn start_run(store: &Store, args: &OptimizeArgs) -> anyhow::Result<RunStarted> {
         seed,
         beta: args.beta,
         infill,
-        kernel: args.kernel,
+        kernel: args.kernel.into(),
         direction,
         parallel: args.parallel,
         transferred: Vec::new(),

@@ -1,13 +1,21 @@
 //! `engram report`: the paper's figures and tables from the log alone.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
 use anyhow::Context;
 use engram_events::Event;
 use engram_report::analysis::{self, LogFacts, RunRecord, STEPS};
 use engram_report::plot::{self, Figure, Panel, Series};
 use engram_report::tables;
-use engram_store::Store;
+
+/// Arguments of `engram report`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Output directory.
+    #[arg(long, value_name = "DIR", default_value = "report")]
+    out: PathBuf,
+}
 
 const SPAN: f64 = 0.75;
 
@@ -131,8 +139,11 @@ pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
     md
 }
 
-/// Reads the whole log, writes the figures and `report.md` into `out`.
-pub fn run(store: &Store, out: &Path) -> anyhow::Result<()> {
+/// `engram report`: reads the whole log in `data`, writes the figures and `report.md`
+/// into `--out`.
+pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
+    let store = super::open(data)?;
+    let out = args.out.as_path();
     let events: Vec<Event> = store
         .read_from(0)
         .map(|r| r.map(|r| r.event))
@@ -156,5 +167,5 @@ pub fn run(store: &Store, out: &Path) -> anyhow::Result<()> {
         names.len(),
         out.display()
     );
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }

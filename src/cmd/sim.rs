@@ -2,8 +2,10 @@
 
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
 use anyhow::Context;
+use clap::Subcommand;
 use engram_rng::Rng;
 use engram_sim::camera::capture;
 use engram_sim::cell::Cell;
@@ -16,21 +18,107 @@ use serde_json::{json, Value};
 
 use crate::table::Table;
 
-/// Which part: a catalogue name, or a mesh file.
-pub struct PartChoice {
-    /// Catalogue name (or the name given to a mesh file).
-    pub name: Option<String>,
-    /// OBJ/STL file.
-    pub mesh: Option<PathBuf>,
-    /// Scale of the mesh file's coordinates to metres.
-    pub scale: f32,
+/// Subcommands of `engram sim`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// List the built-in parts.
+    Parts {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the grasp pipeline's 9 parameters (`--toml`: as a space file for `optimize`).
+    Params {
+        /// Print a space file.
+        #[arg(long)]
+        toml: bool,
+    },
+    /// Score one parameter set: K grasp attempts on a fresh heap.
+    Eval {
+        #[command(flatten)]
+        part: PartArgs,
+        /// v1,…,v9 in physical units (or in [0, 1] with --unit).
+        #[arg(long, value_name = "V1,…,V9", allow_hyphen_values = true)]
+        params: String,
+        /// The values are in [0, 1].
+        #[arg(long)]
+        unit: bool,
+        /// Grasp attempts.
+        #[arg(long, default_value_t = 15)]
+        attempts: usize,
+        /// Seed of the heap and the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a part's point cloud as a PLY file (for `similarity add`, the vision bus).
+    Cloud {
+        #[command(flatten)]
+        part: PartArgs,
+        /// Output file.
+        #[arg(long, value_name = "FILE.ply")]
+        out: PathBuf,
+        /// Points sampled on the surface.
+        #[arg(long, default_value_t = 2048)]
+        points: usize,
+        /// Only what a top-down camera sees of the part in a random pose.
+        #[arg(long)]
+        partial: bool,
+        /// Seed of the sampling (and the pose).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Draw the heap and the depth image with the chosen grasp to a PNG.
+    Render {
+        #[command(flatten)]
+        part: PartArgs,
+        /// Output file.
+        #[arg(long, value_name = "FILE.png")]
+        out: PathBuf,
+        /// Parameters (physical) of the grasp to draw; default: the middle of every range.
+        #[arg(long, value_name = "V1,…,V9", allow_hyphen_values = true)]
+        params: Option<String>,
+        /// The values are in [0, 1].
+        #[arg(long)]
+        unit: bool,
+        /// Seed of the heap.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Serve the cell as a black box on stdin/stdout (JSON lines) for `engram optimize`.
+    Evaluator {
+        #[command(flatten)]
+        part: PartArgs,
+        /// Grasp attempts per evaluation.
+        #[arg(long, default_value_t = 15)]
+        attempts: usize,
+        /// Base seed; trial N gets its own heap.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
-impl PartChoice {
+/// Which part a `sim` command uses: a catalogue name, or a mesh file.
+#[derive(Debug, clap::Args)]
+pub struct PartArgs {
+    /// A part of the built-in catalogue (see `engram sim parts`).
+    #[arg(long, value_name = "NAME", required_unless_present = "mesh")]
+    part: Option<String>,
+    /// Your own part, as an OBJ or STL mesh (decomposed by V-HACD).
+    #[arg(long, value_name = "FILE")]
+    mesh: Option<PathBuf>,
+    /// Scale from the mesh file's units to metres (0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0)]
+    scale: f32,
+}
+
+impl PartArgs {
     fn resolve(&self) -> anyhow::Result<Part> {
-        match (&self.name, &self.mesh) {
+        match (&self.part, &self.mesh) {
             (_, Some(path)) => {
-                let name = self.name.clone().unwrap_or_else(|| {
+                let name = self.part.clone().unwrap_or_else(|| {
                     path.file_stem()
                         .map_or("mesh".into(), |s| s.to_string_lossy().into_owned())
                 });
@@ -45,13 +133,55 @@ impl PartChoice {
     }
 }
 
+/// `engram sim …`: runs one subcommand.
+pub fn run(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Parts { json } => list_parts(json),
+        Command::Params { toml } => list_params(toml),
+        Command::Eval {
+            part,
+            params,
+            unit,
+            attempts,
+            seed,
+            json,
+        } => eval(&part, &parse_params(&params, unit)?, attempts, seed, json)?,
+        Command::Render {
+            part,
+            out,
+            params,
+            unit,
+            seed,
+        } => {
+            let params = match params {
+                Some(p) => parse_params(&p, unit)?,
+                None => GraspParams::from_unit(&[0.5; 9])?,
+            };
+            render(&part, &params, seed, &out)?;
+        }
+        Command::Cloud {
+            part,
+            out,
+            points,
+            partial,
+            seed,
+        } => cloud(&part, points, partial, seed, &out)?,
+        Command::Evaluator {
+            part,
+            attempts,
+            seed,
+        } => evaluator(&part, attempts, seed)?,
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 fn dims(part: &Part) -> [f32; 3] {
     let (lo, hi) = part.mesh.bounds();
     [0, 1, 2].map(|k| 1000.0 * (hi[k] - lo[k]))
 }
 
 /// `engram sim parts`.
-pub fn list_parts(as_json: bool) {
+fn list_parts(as_json: bool) {
     if as_json {
         let list: Vec<Value> = parts::catalogue()
             .iter()
@@ -84,7 +214,7 @@ pub fn list_parts(as_json: bool) {
 }
 
 /// `engram sim params`: the pipeline's parameters, or a space file for `engram optimize`.
-pub fn list_params(toml: bool) {
+fn list_params(toml: bool) {
     if toml {
         for p in PARAMS {
             println!(
@@ -109,7 +239,7 @@ pub fn list_params(toml: bool) {
 }
 
 /// Parses `v1,…,v9` in unit or physical form.
-pub fn parse_params(text: &str, unit: bool) -> anyhow::Result<GraspParams> {
+fn parse_params(text: &str, unit: bool) -> anyhow::Result<GraspParams> {
     let values: Vec<f64> = text
         .split(',')
         .map(|v| {
@@ -142,8 +272,8 @@ fn evaluation_json(part: &str, e: &Evaluation) -> Value {
 }
 
 /// `engram sim eval`.
-pub fn eval(
-    choice: &PartChoice,
+fn eval(
+    choice: &PartArgs,
     params: &GraspParams,
     attempts: usize,
     seed: u64,
@@ -186,8 +316,8 @@ pub fn eval(
 
 /// `engram sim cloud`: the part's surface sampled to `points` points, as ASCII PLY;
 /// with `partial`, the view a top-down camera gets of it in a random pose.
-pub fn cloud(
-    choice: &PartChoice,
+fn cloud(
+    choice: &PartArgs,
     points: usize,
     partial: bool,
     seed: u64,
@@ -213,12 +343,7 @@ pub fn cloud(
 }
 
 /// `engram sim render`.
-pub fn render(
-    choice: &PartChoice,
-    params: &GraspParams,
-    seed: u64,
-    out: &Path,
-) -> anyhow::Result<()> {
+fn render(choice: &PartArgs, params: &GraspParams, seed: u64, out: &Path) -> anyhow::Result<()> {
     let part = choice.resolve()?;
     let config = SimConfig::default();
     let cell = Cell::heap(&part, &config.cell, &mut Rng::derive(seed, 1));
@@ -254,7 +379,7 @@ pub fn render(
 
 /// `engram sim evaluator`: the black-box protocol on stdin/stdout; trial N uses heap
 /// seed `derive(seed, N)`, so every evaluation meets a new heap, reproducibly.
-pub fn evaluator(choice: &PartChoice, attempts: usize, seed: u64) -> anyhow::Result<()> {
+fn evaluator(choice: &PartArgs, attempts: usize, seed: u64) -> anyhow::Result<()> {
     let part = choice.resolve()?;
     let config = SimConfig::default();
     let stdin = std::io::stdin();

@@ -1,20 +1,24 @@
 //! `engram similarity …`: train PointNet, register parts, find the nearest known part.
 
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use engram_events::{cloud_digest, EmbeddingComputed, Event, ObjectObserved, ObjectSource};
+use clap::Subcommand;
+use engram_events::ObjectSource;
 use engram_rng::Rng;
 use engram_similarity::cloud;
 use engram_similarity::train::{self, ClassSampler, TrainConfig};
+use engram_similarity_actor::{registration, Decision};
 use engram_store::Store;
 use serde_json::json;
 
+use super::args::CompareArgs;
 use crate::table::Table;
 
 /// How clouds are compared (re-exported for the commands).
-pub use engram_similarity::compare::{Comparer, Descriptor, Method, CLOUD_POINTS};
+pub use engram_similarity::compare::{Comparer, Descriptor, CLOUD_POINTS};
 
 /// The classes for training: the procedural families plus every catalogue part.
 fn training_classes() -> Vec<(String, ClassSampler)> {
@@ -27,26 +31,148 @@ fn training_classes() -> Vec<(String, ClassSampler)> {
     classes
 }
 
-/// Training settings from the command line.
+/// Subcommands of `engram similarity`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Pre-train PointNet on the procedural dataset plus the catalogue parts.
+    Train(TrainArgs),
+    /// Re-train the head on the catalogue parts with the early layers frozen.
+    Finetune {
+        /// Pre-trained weights.
+        #[arg(long, value_name = "FILE.safetensors")]
+        model: Option<PathBuf>,
+        /// Output weights.
+        #[arg(long, default_value = "models/pointnet-finetuned.safetensors")]
+        out: PathBuf,
+        /// Wall-clock limit in minutes.
+        #[arg(long, default_value_t = 3.0)]
+        minutes: f64,
+        /// Step limit.
+        #[arg(long, default_value_t = 100_000)]
+        steps: usize,
+        /// Seed of the data.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Register a part seen as a point cloud (PLY, XYZ, CSV): an event in the log.
+    Add {
+        /// Its name.
+        #[arg(long)]
+        name: String,
+        /// The cloud file.
+        #[arg(long, value_name = "FILE")]
+        cloud: PathBuf,
+        #[command(flatten)]
+        compare: CompareArgs,
+    },
+    /// The known parts nearest to a part or a cloud.
+    Query {
+        /// A known part.
+        #[arg(long, conflicts_with = "cloud", required_unless_present = "cloud")]
+        part: Option<String>,
+        /// A cloud file.
+        #[arg(long, value_name = "FILE")]
+        cloud: Option<PathBuf>,
+        /// How many to list.
+        #[arg(long, default_value_t = 5)]
+        top: usize,
+        #[command(flatten)]
+        compare: CompareArgs,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The distance table over all known parts.
+    Matrix {
+        #[command(flatten)]
+        compare: CompareArgs,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Arguments of `engram similarity train`.
+#[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// Output weights file.
-    pub out: PathBuf,
-    /// Wall-clock limit, minutes.
-    pub minutes: f64,
+    /// Output weights (a .json with the run's facts is written beside it).
+    #[arg(long, default_value = "models/pointnet.safetensors")]
+    out: PathBuf,
+    /// Wall-clock limit in minutes.
+    #[arg(long, default_value_t = 15.0)]
+    minutes: f64,
     /// Step limit.
-    pub steps: usize,
-    /// Points per cloud.
-    pub points: usize,
+    #[arg(long, default_value_t = 100_000)]
+    steps: usize,
+    /// Points per training cloud.
+    #[arg(long, default_value_t = 256)]
+    points: usize,
     /// Clouds per step.
-    pub batch: usize,
-    /// Seed.
-    pub seed: u64,
-    /// Share of partial (camera-like) training views.
-    pub partial: f64,
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    /// Seed of the data.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Share of training clouds shown as partial top-down camera views.
+    #[arg(long, default_value_t = 0.5)]
+    partial: f64,
+}
+
+/// `engram similarity …`: runs one subcommand on the data directory `data`.
+pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Train(args) => {
+            let line = std::env::args().collect::<Vec<_>>().join(" ");
+            train(&args, &line)?;
+        }
+        Command::Finetune {
+            model,
+            out,
+            minutes,
+            steps,
+            seed,
+        } => {
+            let source = crate::model::find(model.as_deref(), data)?;
+            finetune(&source, &out, minutes, steps, seed)?;
+        }
+        Command::Add {
+            name,
+            cloud,
+            compare,
+        } => {
+            let comparer = compare.comparer(data)?;
+            add(&super::open(data)?, &name, &cloud, &comparer)?;
+        }
+        Command::Query {
+            part,
+            cloud,
+            top,
+            compare,
+            json,
+        } => {
+            let comparer = compare.comparer(data)?;
+            let store = super::open(data)?;
+            let raw = match (&part, &cloud) {
+                (_, Some(file)) => engram_similarity::cloud::read(file)?,
+                (Some(name), None) => known_clouds(&store)?
+                    .into_iter()
+                    .find(|(n, _)| n == name)
+                    .map(|(_, c)| c)
+                    .ok_or_else(|| anyhow::anyhow!("no known part named {name:?}"))?,
+                (None, None) => anyhow::bail!("give --part NAME or --cloud FILE"),
+            };
+            query(&store, part.as_deref(), &raw, &comparer, top, json)?;
+        }
+        Command::Matrix { compare, json } => {
+            let comparer = compare.comparer(data)?;
+            matrix(&super::open(data)?, &comparer, json)?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `engram similarity train`: pre-trains on the procedural dataset and the catalogue.
-pub fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
+fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
     let classes = training_classes();
     let cfg = TrainConfig {
         points: args.points,
@@ -109,7 +235,7 @@ pub fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
 }
 
 /// `engram similarity finetune`: a new head on the catalogue parts, early layers frozen.
-pub fn finetune(
+fn finetune(
     source: &crate::model::ModelSource,
     out: &Path,
     minutes: f64,
@@ -184,24 +310,22 @@ pub fn known_clouds(store: &Store) -> anyhow::Result<Vec<(String, Vec<[f32; 3]>)
 }
 
 /// `engram similarity add`: records the object and its embedding in the log.
-pub fn add(store: &Store, name: &str, file: &Path, comparer: &Comparer) -> anyhow::Result<()> {
+fn add(store: &Store, name: &str, file: &Path, comparer: &Comparer) -> anyhow::Result<()> {
     let raw = cloud::read(file)?;
-    let prepared = cloud::prepare(&raw, CLOUD_POINTS, 0)?;
-    let mut events = vec![Event::ObjectObserved(ObjectObserved {
-        object: name.to_string(),
-        source: ObjectSource::File {
-            path: file.display().to_string(),
-        },
-        cloud_digest: cloud_digest(&prepared),
-        cloud: prepared.clone(),
-    })];
-    if let Descriptor::Vector(vector) = comparer.describe(&prepared)? {
-        if comparer.method() == Method::PointNet {
-            events.push(Event::EmbeddingComputed(EmbeddingComputed {
-                object: name.to_string(),
-                model_id: comparer.model_id().to_string(),
-                vector,
-            }));
+    let source = ObjectSource::File {
+        path: file.display().to_string(),
+    };
+    anyhow::ensure!(
+        engram_sim::parts::part(name).is_none(),
+        "{name:?} is a part of the built-in catalogue; choose another name"
+    );
+    // The same registration as the similarity actor's, with its duplicate check.
+    let events = registration::events(comparer, name, &raw, source)?;
+    let semantic = store.with_memories(|m| m.semantic().clone())?;
+    if let Some((digest, source)) = registration::identity(&events) {
+        if registration::decide(&semantic, name, digest, source)? == Decision::Known {
+            println!("{name} is already known with this very cloud; nothing added");
+            return Ok(());
         }
     }
     let seqs = store.append_batch(&events)?;
@@ -215,7 +339,7 @@ pub fn add(store: &Store, name: &str, file: &Path, comparer: &Comparer) -> anyho
 }
 
 /// `engram similarity query`: the nearest known parts to a cloud.
-pub fn query(
+fn query(
     store: &Store,
     name: Option<&str>,
     raw: &[[f32; 3]],
@@ -255,7 +379,7 @@ pub fn query(
 }
 
 /// `engram similarity matrix`: distances between all known parts.
-pub fn matrix(store: &Store, comparer: &Comparer, as_json: bool) -> anyhow::Result<()> {
+fn matrix(store: &Store, comparer: &Comparer, as_json: bool) -> anyhow::Result<()> {
     let known = known_clouds(store)?;
     let descriptors: Vec<Descriptor> = known
         .iter()

@@ -41,6 +41,18 @@ pub enum StoreError {
         /// The seq found instead.
         found: u64,
     },
+    /// The log holds fewer records than were acknowledged: sled's recovery dropped
+    /// acknowledged events (a damaged file). Nothing is appended until this is dealt
+    /// with (`engram verify`, `engram export --salvage`).
+    #[error("{lost} acknowledged records are missing: the log was acknowledged up to seq {acknowledged} but holds only {found} records (the database files are damaged; see `engram verify`)")]
+    Lost {
+        /// How many records had been acknowledged.
+        acknowledged: u64,
+        /// How many the log holds.
+        found: u64,
+        /// The difference.
+        lost: u64,
+    },
     /// A write failed earlier and the writer refuses to go on (reopen the store).
     #[error("the writer stopped after an earlier failure: {0}")]
     Poisoned(String),

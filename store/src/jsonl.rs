@@ -126,8 +126,20 @@ pub fn export(
 /// Reads JSON lines and appends their events in one atomic batch, keeping each
 /// `recorded_at`. The file's seqs must be contiguous and increasing; the events get the
 /// store's next seqs (so importing a full export into an empty store reproduces it).
-/// Any bad line aborts the import before anything is written.
+/// Any bad line aborts the import before anything is written — and so does an event
+/// that would merge into what the log already holds: a run id the log already uses
+/// (importing the same export twice), or an object the log knows with another cloud.
 pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>, StoreError> {
+    let (runs, objects) = store.with_memories(|m| {
+        let runs: std::collections::BTreeSet<u64> = m.episodic().runs().keys().copied().collect();
+        let objects: std::collections::BTreeMap<String, Option<u64>> = m
+            .semantic()
+            .objects()
+            .iter()
+            .map(|(name, e)| (name.clone(), e.cloud_digest))
+            .collect();
+        (runs, objects)
+    })?;
     let mut events = Vec::new();
     let mut previous: Option<u64> = None;
     for (i, line) in input.lines().enumerate() {
@@ -150,6 +162,23 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
             }
         }
         previous = Some(seq);
+        if let Some(run) = event.run() {
+            if runs.contains(&run) {
+                return Err(bad(format!(
+                    "run {run} is already in this log (is this export imported already?); nothing was imported"
+                )));
+            }
+        }
+        if let Event::ObjectObserved(o) = &event {
+            if let Some(Some(known)) = objects.get(&o.object) {
+                if *known != o.cloud_digest {
+                    return Err(bad(format!(
+                        "object {:?} is already in this log with another cloud; nothing was imported",
+                        o.object
+                    )));
+                }
+            }
+        }
         events.push((at, event));
     }
     let stamped: Vec<(u64, &Event)> = events.iter().map(|(at, e)| (*at, e)).collect();

@@ -37,11 +37,13 @@
 //! ```
 #![deny(missing_docs)]
 
+mod acked;
 mod error;
 pub mod jsonl;
 mod log;
 mod memory;
 mod projection;
+pub mod salvage;
 mod verify;
 
 pub use engram_events::{Event, Record};

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use engram_events::{envelope, Event, Record, RunId, TrialEvaluated};
 
+use crate::acked::Acked;
 use crate::error::StoreError;
 use crate::memory::Memories;
 use crate::projection::{Caught, Projection};
@@ -15,6 +16,8 @@ use crate::projection::{Caught, Projection};
 const LOG_TREE: &str = "log";
 /// The sled database lives in this folder of the data directory.
 const DB_DIR: &str = "store";
+/// The acknowledged high-water mark (see `acked`), beside the database.
+const ACKED_FILE: &str = "acked";
 /// Most events in one block (one sled key).
 const BLOCK_EVENTS_MAX: usize = 1024;
 /// A block is closed once it holds this many bytes (a larger single event is its own block).
@@ -110,6 +113,29 @@ impl StoreBuilder {
                 None => writer.poisoned = Some("the last log key is malformed".into()),
             }
         }
+        let (mut acked, mark) = Acked::open(&self.dir.join(ACKED_FILE))?;
+        let lost = match mark {
+            Some(acknowledged) if acknowledged > writer.next_seq => Some(acknowledged),
+            // New, from before the mark existed, or a flushed batch whose mark was not
+            // yet written when the process died: the log is the truth.
+            _ => {
+                acked.advance(writer.next_seq)?;
+                None
+            }
+        };
+        if let Some(acknowledged) = lost {
+            let e = StoreError::Lost {
+                acknowledged,
+                found: writer.next_seq,
+                lost: acknowledged - writer.next_seq,
+            };
+            // Opened to read (verify, export): reading may go on, but appending would
+            // hand out lost seqs again. Opened to work: refuse.
+            if self.catch_up {
+                return Err(e);
+            }
+            writer.poisoned = Some(e.to_string());
+        }
         let memories = Memories {
             episodic: load_snapshot(&db)?,
             procedural: load_snapshot(&db)?,
@@ -123,6 +149,8 @@ impl StoreBuilder {
                 wake: Condvar::new(),
                 memories: Mutex::new(memories),
                 clock: self.clock,
+                acked: Mutex::new(acked),
+                lost,
                 log,
                 db,
             }),
@@ -141,6 +169,10 @@ struct Writer {
 
 struct Inner {
     path: PathBuf,
+    /// The acknowledged high-water mark, advanced after every flush.
+    acked: Mutex<Acked>,
+    /// The mark found at open when it is beyond the log's end (records lost).
+    lost: Option<u64>,
     db: sled::Db,
     log: sled::Tree,
     writer: Mutex<Writer>,
@@ -270,6 +302,10 @@ impl Store {
             writer.poisoned = Some(format!("append of seq {first}..{end} failed: {e}"));
             return Err(StoreError::Db(e));
         }
+        if let Err(e) = lock(&self.inner.acked).advance(end) {
+            writer.poisoned = Some(format!("append of seq {first}..{end} failed: {e}"));
+            return Err(e);
+        }
         writer.next_seq = end;
         *lock(&self.inner.committed) = end;
         self.inner.wake.notify_all();
@@ -319,8 +355,20 @@ impl Store {
 
     /// Checks every record: key shape, gap-free sequence from 0, checksum, decoding and
     /// validity. Reports the first bad record; does not stop at the first I/O error.
+    /// A log holding fewer records than were acknowledged is reported as
+    /// [`StoreError::Lost`].
     pub fn verify(&self) -> Result<crate::VerifyReport, StoreError> {
-        crate::verify::verify(self.read_from(0))
+        let mut report = crate::verify::verify(self.read_from(0))?;
+        if let Some(acknowledged) = self.inner.lost {
+            if report.first_problem.is_none() && report.good_records < acknowledged {
+                report.first_problem = Some(StoreError::Lost {
+                    acknowledged,
+                    found: report.good_records,
+                    lost: acknowledged - report.good_records,
+                });
+            }
+        }
+        Ok(report)
     }
 
     /// Brings every memory up to the end of the log and persists those that moved.

@@ -90,3 +90,39 @@ fn a_bad_line_aborts_the_import_and_names_the_line() {
         assert_eq!(copy.next_seq(), 0, "nothing may be imported: {err}");
     }
 }
+
+#[test]
+fn importing_the_same_export_twice_is_refused_and_stores_nothing() {
+    // Regression: the second import doubled every run's trials and `verify` said ok.
+    let a = tempfile::tempdir().unwrap();
+    let store = Store::open(a.path()).unwrap();
+    store.append_batch(&common::lifelong_log(21, 3, 7)).unwrap();
+    let text = export_to_string(&store);
+    let b = tempfile::tempdir().unwrap();
+    let copy = Store::open(b.path()).unwrap();
+    jsonl::import(&copy, text.as_bytes()).unwrap();
+    let before = copy.next_seq();
+    match jsonl::import(&copy, text.as_bytes()) {
+        Err(StoreError::BadLine { reason, .. }) => {
+            assert!(reason.contains("already in this log"), "{reason}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(copy.next_seq(), before);
+}
+
+#[test]
+fn a_run_id_near_the_end_of_u64_is_refused() {
+    // Regression: a run with id u64::MAX made the next run ids wrap to 0 and merge.
+    let a = tempfile::tempdir().unwrap();
+    let store = Store::open(a.path()).unwrap();
+    store.append_batch(&common::lifelong_log(21, 1, 3)).unwrap();
+    let text = export_to_string(&store).replace("\"run\":0", &format!("\"run\":{}", u64::MAX));
+    let b = tempfile::tempdir().unwrap();
+    let copy = Store::open(b.path()).unwrap();
+    assert!(matches!(
+        jsonl::import(&copy, text.as_bytes()),
+        Err(StoreError::BadLine { .. })
+    ));
+    assert_eq!(copy.next_seq(), 0);
+}

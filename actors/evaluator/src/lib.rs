@@ -9,6 +9,7 @@
 use std::time::Instant;
 
 use actix::prelude::*;
+use engram_actor_kit::Forward;
 use engram_bus::payload::MAX_PARAMS;
 use engram_bus::{Bus, BusError, Publisher, Subscription, Topic, TrialRequest, TrialResult};
 use engram_events::ParamSpace;
@@ -140,57 +141,36 @@ pub fn start(
 ) -> Result<Addr<EvaluatorActor>, BusError> {
     let robot = engram_robot_actor::start(backend, robots);
     let name = node_name.to_string();
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let addr = EvaluatorActor::start_in_arbiter(arbiter, move |ctx| {
-        // The ports are made here, on the actor's thread.
-        let ports = Bus::join(&name).and_then(|bus| {
+    let addr = engram_actor_kit::start_with_ports(
+        arbiter,
+        move |ctx: &mut Context<EvaluatorActor>| {
+            // The ports are made here, on the actor's thread.
+            let bus = Bus::join(&name)?;
             let p = bus.publisher::<TrialResult>(Topic::TrialResult)?;
-            let me = ctx.address();
+            let to_me = Forward::new(ctx.address(), "trial request");
             let sub = engram_bus::subscribe::<TrialRequest>(
                 &format!("{name}-requests"),
                 Topic::TrialRequest,
-                move |_, r| match me.try_send(Trial(*r)) {
-                    Ok(()) => true,
-                    Err(SendError::Full(_)) => {
-                        tracing::warn!(
-                            run = r.run,
-                            iteration = r.iteration,
-                            "evaluator mailbox full: request dropped"
-                        );
-                        true
-                    }
-                    Err(SendError::Closed(_)) => false,
-                },
+                move |_, r| to_me.send(Trial(*r)),
             )?;
             Ok((p, bus, sub))
-        });
-        let (requests, results) = match ports {
-            Ok((p, bus, sub)) => {
-                let _ = ready_tx.send(Ok(()));
-                (Some(sub), Some((p, bus)))
+        },
+        move |ports| {
+            let (requests, results) = match ports {
+                Some((p, bus, sub)) => (Some(sub), Some((p, bus))),
+                None => (None, None),
+            };
+            EvaluatorActor {
+                robot,
+                space,
+                _requests: requests,
+                results,
             }
-            Err(e) => {
-                let _ = ready_tx.send(Err(e));
-                ctx.stop();
-                (None, None)
-            }
-        };
-        EvaluatorActor {
-            robot,
-            space,
-            _requests: requests,
-            results,
-        }
-    });
-    match ready_rx.recv() {
-        Ok(Ok(())) => {
-            tracing::info!(
-                "evaluator {node_name} is listening on {}",
-                Topic::TrialRequest.service()
-            );
-            Ok(addr)
-        }
-        Ok(Err(e)) => Err(e),
-        Err(_) => Err(BusError::Thread(Topic::TrialRequest.service().into())),
-    }
+        },
+    )?;
+    tracing::info!(
+        "evaluator {node_name} is listening on {}",
+        Topic::TrialRequest.service()
+    );
+    Ok(addr)
 }

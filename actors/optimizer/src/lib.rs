@@ -13,6 +13,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
+use engram_actor_kit::Forward;
 use engram_bo::run::{Ending, Limits, Next, Order, Run, RunError, Status};
 use engram_bus::{Bus, BusError, Publisher, Subscription, Text, Topic, TrialRequest, TrialResult};
 use engram_events::{Evaluation, Event, RunStarted, TrialEvaluated};
@@ -416,52 +417,32 @@ pub fn start(
     settings: OptimizerSettings,
     arbiter: &ArbiterHandle,
 ) -> Result<Addr<OptimizerActor>, BusError> {
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let addr = OptimizerActor::start_in_arbiter(arbiter, move |ctx| {
-        let ports = Bus::join("engram-optimizer").and_then(|bus| {
+    engram_actor_kit::start_with_ports(
+        arbiter,
+        |ctx: &mut Context<OptimizerActor>| {
+            let bus = Bus::join("engram-optimizer")?;
             let p = bus.publisher::<TrialRequest>(Topic::TrialRequest)?;
-            let me = ctx.address();
+            let to_me = Forward::new(ctx.address(), "answer");
             let sub = engram_bus::subscribe::<TrialResult>(
                 "engram-optimizer-answers",
                 Topic::TrialResult,
-                move |_, r| match me.try_send(Answer(*r)) {
-                    Ok(()) => true,
-                    Err(SendError::Full(_)) => {
-                        tracing::warn!(
-                            run = r.run,
-                            iteration = r.iteration,
-                            "optimizer mailbox full: answer dropped"
-                        );
-                        true
-                    }
-                    Err(SendError::Closed(_)) => false,
-                },
+                move |_, r| to_me.send(Answer(*r)),
             )?;
             Ok((p, bus, sub))
-        });
-        let (answers, requests) = match ports {
-            Ok((p, bus, sub)) => {
-                let _ = ready_tx.send(Ok(()));
-                (Some(sub), Some((p, bus)))
+        },
+        move |ports| {
+            let (answers, requests) = match ports {
+                Some((p, bus, sub)) => (Some(sub), Some((p, bus))),
+                None => (None, None),
+            };
+            OptimizerActor {
+                me: requester_id(),
+                memory,
+                settings,
+                driving: None,
+                _answers: answers,
+                requests,
             }
-            Err(e) => {
-                let _ = ready_tx.send(Err(e));
-                ctx.stop();
-                (None, None)
-            }
-        };
-        OptimizerActor {
-            me: requester_id(),
-            memory,
-            settings,
-            driving: None,
-            _answers: answers,
-            requests,
-        }
-    });
-    match ready_rx.recv() {
-        Ok(Ok(())) => Ok(addr),
-        Ok(Err(e)) => Err(e),
-        Err(_) => Err(BusError::Thread(Topic::TrialResult.service().into())),
-    }
+        },
+    )
 }

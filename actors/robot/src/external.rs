@@ -2,16 +2,32 @@
 //!
 //! Engram writes `{"trial": N, "params": [v1, …]}` (physical values) and reads one line
 //! back: `{"score": S}` (optionally with `"attempts"` and `"successes"`) or
-//! `{"error": "…"}`. Garbage, a non-finite score, silence past the timeout or a dying
-//! child is a failed trial; the child is then restarted for the next one.
+//! `{"error": "…"}`; a reply may echo `"trial": N`, and one that echoes another trial's
+//! number is discarded (so is every line written between trials: a reply can never be
+//! recorded for another trial). Garbage, a non-finite score, a line over
+//! [`LINE_BYTES_MAX`], silence past the timeout or a dying child is a failed trial; the
+//! child's process group is then ended and a fresh child serves the next trial. At the
+//! end its input is closed and it has [`EXIT_GRACE`] to exit by itself.
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
-use std::time::Duration;
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, TryRecvError};
+use std::time::{Duration, Instant};
 
 use engram_events::Evaluation;
 use serde_json::Value;
+
+/// Longest reply line accepted from a black box, in bytes: a longer one fails the trial
+/// (and stops the reading) instead of growing without bound.
+pub const LINE_BYTES_MAX: usize = 64 * 1024;
+/// Most reply lines buffered between the black box and Engram; past it the reader stops
+/// taking its output until Engram reads (the child blocks on a full pipe).
+pub const LINES_BUFFERED_MAX: usize = 64;
+/// How long a black box may take to exit by itself once its input is closed, before
+/// its process group is ended.
+pub const EXIT_GRACE: Duration = Duration::from_secs(2);
+/// How often a wait for an answer checks whether the child is still alive.
+const ALIVE_POLL: Duration = Duration::from_millis(50);
 
 /// A running evaluator process.
 pub struct BlackBox {
@@ -22,14 +38,85 @@ pub struct BlackBox {
 
 struct Running {
     child: Child,
-    stdin: ChildStdin,
-    lines: Receiver<std::io::Result<String>>,
+    /// `None` once closed (the polite way to tell it to finish).
+    stdin: Option<ChildStdin>,
+    lines: Receiver<Result<String, String>>,
+}
+
+/// Signals the whole process group of `child` (it leads its own group), so that its
+/// own children end with it. A group that is already gone is not an error.
+fn signal_group(child: &Child, signal: libc::c_int) {
+    if let Ok(pid) = libc::pid_t::try_from(child.id()) {
+        // SAFETY: killpg only sends a signal; a stale group id fails with ESRCH.
+        unsafe {
+            libc::killpg(pid, signal);
+        }
+    }
+}
+
+fn wait_until(child: &mut Child, deadline: Instant) -> bool {
+    loop {
+        if matches!(child.try_wait(), Ok(Some(_))) {
+            return true;
+        }
+        if Instant::now() >= deadline {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+impl Running {
+    /// Ends the child at once with its whole process group (after a failed trial).
+    fn kill(mut self) {
+        signal_group(&self.child, libc::SIGKILL);
+        let _ = self.child.wait();
+        self.stdin = None;
+    }
 }
 
 impl Drop for Running {
+    /// The end of a run: close its input, give it [`EXIT_GRACE`] to finish on its own (a
+    /// robot driver parks the arm and closes its connection), then end its group.
     fn drop(&mut self) {
-        let _ = self.child.kill();
+        self.stdin = None;
+        if !wait_until(&mut self.child, Instant::now() + EXIT_GRACE) {
+            signal_group(&self.child, libc::SIGTERM);
+            if !wait_until(&mut self.child, Instant::now() + Duration::from_millis(500)) {
+                signal_group(&self.child, libc::SIGKILL);
+            }
+        }
+        // Whatever it left behind in its group goes too.
+        signal_group(&self.child, libc::SIGKILL);
         let _ = self.child.wait();
+    }
+}
+
+/// Reads `stdout` line by line into `tx`: each line at most [`LINE_BYTES_MAX`] bytes,
+/// at most [`LINES_BUFFERED_MAX`] waiting. Stops at the end, at an error, or at a line
+/// that is too long (sent as an error).
+fn read_lines(stdout: impl Read, tx: mpsc::SyncSender<Result<String, String>>) {
+    let mut reader = BufReader::new(stdout);
+    loop {
+        let mut line = Vec::new();
+        let read = (&mut reader)
+            .take(LINE_BYTES_MAX as u64 + 1)
+            .read_until(b'\n', &mut line);
+        let item = match read {
+            Ok(0) => return,
+            Ok(_) if line.len() > LINE_BYTES_MAX && !line.ends_with(b"\n") => Err(format!(
+                "the evaluator wrote a line longer than {LINE_BYTES_MAX} bytes"
+            )),
+            Ok(_) => match String::from_utf8(line) {
+                Ok(text) => Ok(text.trim_end_matches(['\n', '\r']).to_string()),
+                Err(_) => Err("the evaluator wrote a line that is not UTF-8".to_string()),
+            },
+            Err(e) => Err(format!("reading the evaluator's output: {e}")),
+        };
+        let stop = item.is_err();
+        if tx.send(item).is_err() || stop {
+            return;
+        }
     }
 }
 
@@ -64,35 +151,29 @@ impl BlackBox {
     }
 
     fn start(&self) -> Result<Running, String> {
-        let mut command = Command::new(&self.argv[0]);
+        let program = self.argv.first().ok_or("the evaluator command is empty")?;
+        let mut command = Command::new(program);
         command
             .args(&self.argv[1..])
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit());
-        #[cfg(unix)]
         {
-            // Its own process group: a Ctrl-C meant for engram does not kill the trial.
+            // Its own process group: a Ctrl-C meant for engram does not kill the trial,
+            // and ending the group ends whatever the child started.
             use std::os::unix::process::CommandExt;
             command.process_group(0);
         }
         let mut child = command
             .spawn()
-            .map_err(|e| format!("cannot start evaluator {:?}: {e}", self.argv[0]))?;
+            .map_err(|e| format!("cannot start evaluator {program:?}: {e}"))?;
         let stdin = child.stdin.take().ok_or("evaluator has no stdin")?;
         let stdout = child.stdout.take().ok_or("evaluator has no stdout")?;
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let stop = line.is_err();
-                if tx.send(line).is_err() || stop {
-                    break;
-                }
-            }
-        });
+        let (tx, lines) = mpsc::sync_channel(LINES_BUFFERED_MAX);
+        std::thread::spawn(move || read_lines(stdout, tx));
         Ok(Running {
             child,
-            stdin,
+            stdin: Some(stdin),
             lines,
         })
     }
@@ -101,7 +182,10 @@ impl BlackBox {
     pub fn evaluate(&mut self, trial: u32, params: &[f64]) -> Evaluation {
         let reply = self.exchange(trial, params);
         if matches!(reply, Evaluation::Failed(_)) {
-            self.child = None; // kill; a fresh child serves the next trial
+            // A fresh child serves the next trial; nothing of this one's output survives.
+            if let Some(running) = self.child.take() {
+                running.kill();
+            }
         }
         reply
     }
@@ -116,25 +200,82 @@ impl BlackBox {
         let Some(running) = self.child.as_mut() else {
             return Evaluation::Failed("evaluator not running".into());
         };
+        // Lines written since the last answer belong to no trial: drop them, say so.
+        loop {
+            match running.lines.try_recv() {
+                Ok(Ok(line)) => tracing::warn!(
+                    trial,
+                    "discarding a line the evaluator wrote between trials: {}",
+                    short(&line)
+                ),
+                Ok(Err(why)) => return Evaluation::Failed(why),
+                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
+            }
+        }
         let request = serde_json::json!({ "trial": trial, "params": params });
-        if let Err(e) = writeln!(running.stdin, "{request}").and_then(|()| running.stdin.flush()) {
+        let Some(stdin) = running.stdin.as_mut() else {
+            return Evaluation::Failed("the evaluator's input is closed".into());
+        };
+        if let Err(e) = writeln!(stdin, "{request}").and_then(|()| stdin.flush()) {
             return Evaluation::Failed(format!("evaluator stopped reading its input: {e}"));
         }
-        match running.lines.recv_timeout(self.timeout) {
-            Ok(Ok(line)) => parse_reply(&line),
-            Ok(Err(e)) => Evaluation::Failed(format!("reading the evaluator's output: {e}")),
-            Err(RecvTimeoutError::Timeout) => {
-                Evaluation::Failed(format!("no answer within {:?}", self.timeout))
+        let deadline = Instant::now() + self.timeout;
+        let mut exited_at: Option<Instant> = None;
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return Evaluation::Failed(format!("no answer within {:?}", self.timeout));
             }
-            Err(RecvTimeoutError::Disconnected) => {
-                let status = running
-                    .child
-                    .wait()
-                    .map(|s| s.to_string())
-                    .unwrap_or_else(|e| e.to_string());
-                Evaluation::Failed(format!("evaluator exited without answering ({status})"))
+            match running.lines.recv_timeout((deadline - now).min(ALIVE_POLL)) {
+                Ok(Ok(line)) => match reply_for(&line, trial) {
+                    Some(evaluation) => return evaluation,
+                    None => tracing::warn!(
+                        trial,
+                        "discarding a reply for another trial: {}",
+                        short(&line)
+                    ),
+                },
+                Ok(Err(why)) => return Evaluation::Failed(why),
+                Err(RecvTimeoutError::Timeout) => {
+                    // A child that exited while something it started still holds its
+                    // output open would otherwise keep us waiting the whole timeout.
+                    if let Ok(Some(status)) = running.child.try_wait() {
+                        let since = *exited_at.get_or_insert(Instant::now());
+                        if since.elapsed() >= ALIVE_POLL * 2 {
+                            return Evaluation::Failed(format!(
+                                "evaluator exited without answering ({status})"
+                            ));
+                        }
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    let status = running
+                        .child
+                        .wait()
+                        .map(|s| s.to_string())
+                        .unwrap_or_else(|e| e.to_string());
+                    return Evaluation::Failed(format!(
+                        "evaluator exited without answering ({status})"
+                    ));
+                }
             }
         }
+    }
+}
+
+/// The evaluation a reply line gives for `trial`, or `None` when the line echoes
+/// another trial's number (a stale reply: it must never be recorded for this one).
+fn reply_for(line: &str, trial: u32) -> Option<Evaluation> {
+    let echoed = serde_json::from_str::<Value>(line.trim())
+        .ok()
+        .and_then(|v| v.get("trial").map(|t| t.as_u64()));
+    match echoed {
+        Some(Some(t)) if t != u64::from(trial) => None,
+        Some(None) => Some(Evaluation::Failed(format!(
+            "the reply's \"trial\" is not a trial number: {}",
+            short(line)
+        ))),
+        _ => Some(parse_reply(line)),
     }
 }
 

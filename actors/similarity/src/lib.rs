@@ -12,16 +12,20 @@
 use std::ops::Range;
 
 use actix::prelude::*;
+use engram_actor_kit::Forward;
+use engram_bus::payload::CloudHeader;
 use engram_bus::{Bus, BusError, NearestAnswer, Publisher, Subscription, Text, Topic};
-use engram_events::{cloud_digest, EmbeddingComputed, Event, ObjectObserved, ObjectSource};
+use engram_events::{Event, ObjectSource};
 use engram_memory_actor::{Append, MemoryActor, Read};
 use engram_store::SemanticMemory;
 
 use engram_similarity::cloud;
 
 pub mod cloud_check;
+pub mod registration;
 pub use cloud_check::{check, CloudLimits, CloudRejected};
 use engram_similarity::compare::{Comparer, Descriptor, CLOUD_POINTS};
+pub use registration::{Decision, SimilarityError};
 
 /// The similarity actor.
 pub struct SimilarityActor {
@@ -39,7 +43,7 @@ impl Actor for SimilarityActor {
 /// Register `object` with this cloud (raw or prepared) unless the semantic memory
 /// already holds the same cloud for it. Answers with the events' seqs (`None`: known).
 #[derive(Debug, Message)]
-#[rtype(result = "Result<Option<Range<u64>>, String>")]
+#[rtype(result = "Result<Option<Range<u64>>, SimilarityError>")]
 pub struct Observe {
     /// The object's name.
     pub object: String,
@@ -51,7 +55,7 @@ pub struct Observe {
 
 /// The known object most similar to `object` (itself excluded), among `among` if given.
 #[derive(Debug, Message)]
-#[rtype(result = "Result<Option<(String, f32)>, String>")]
+#[rtype(result = "Result<Option<(String, f32)>, SimilarityError>")]
 pub struct Nearest {
     /// The object (must be in the semantic memory).
     pub object: String,
@@ -86,29 +90,6 @@ pub enum FromBus {
 }
 
 impl SimilarityActor {
-    fn registration(
-        &self,
-        object: &str,
-        raw: &[[f32; 3]],
-        source: ObjectSource,
-    ) -> Result<Vec<Event>, String> {
-        let prepared = cloud::prepare(raw, CLOUD_POINTS, 0).map_err(|e| e.to_string())?;
-        let mut events = vec![Event::ObjectObserved(ObjectObserved {
-            object: object.to_string(),
-            source,
-            cloud_digest: cloud_digest(&prepared),
-            cloud: prepared.clone(),
-        })];
-        if let Some(vector) = self.comparer.embedding(&prepared) {
-            events.push(Event::EmbeddingComputed(EmbeddingComputed {
-                object: object.to_string(),
-                model_id: self.comparer.model_id().to_string(),
-                vector,
-            }));
-        }
-        Ok(events)
-    }
-
     /// The descriptor of a semantic entry: its stored embedding when this comparer's
     /// model made one, else described afresh from its cloud.
     fn describe(&self, semantic: &SemanticMemory, name: &str) -> Option<Descriptor> {
@@ -127,10 +108,10 @@ impl SimilarityActor {
         semantic: &SemanticMemory,
         object: &str,
         among: Option<&[String]>,
-    ) -> Result<Option<(String, f32)>, String> {
+    ) -> Result<Option<(String, f32)>, SimilarityError> {
         let mine = self
             .describe(semantic, object)
-            .ok_or_else(|| format!("{object} has no usable cloud in the semantic memory"))?;
+            .ok_or_else(|| SimilarityError::NoCloud(object.to_string()))?;
         let mut best: Option<(String, f32)> = None;
         for name in semantic.objects().keys() {
             if name == object || among.is_some_and(|a| !a.contains(name)) {
@@ -158,58 +139,49 @@ impl SimilarityActor {
 
 fn semantic(
     memory: &Addr<MemoryActor>,
-) -> impl std::future::Future<Output = Result<SemanticMemory, String>> {
+) -> impl std::future::Future<Output = Result<SemanticMemory, SimilarityError>> {
     let read = memory.send(Read::new(|store| {
         store.with_memories(|m| m.semantic().clone())
     }));
     async move {
         match read.await {
-            Ok(Ok(s)) => Ok(s),
-            Ok(Err(e)) => Err(e.to_string()),
-            Err(_) => Err("the memory actor is gone".to_string()),
+            Ok(r) => Ok(r?),
+            Err(_) => Err(SimilarityError::MemoryGone),
         }
     }
 }
 
+/// Appends `events` (a registration) unless the semantic memory already holds the same
+/// cloud for the object, or refuses a name that the source may not take over.
 async fn register(
     memory: Addr<MemoryActor>,
     object: String,
-    digest: u64,
     events: Vec<Event>,
-) -> Result<Option<Range<u64>>, String> {
+) -> Result<Option<Range<u64>>, SimilarityError> {
     let known = semantic(&memory).await?;
-    if known.object(&object).and_then(|e| e.cloud_digest) == Some(digest) {
-        return Ok(None);
+    if let Some((digest, source)) = registration::identity(&events) {
+        if registration::decide(&known, &object, digest, source)? == Decision::Known {
+            return Ok(None);
+        }
     }
     match memory.send(Append(events)).await {
-        Ok(Ok(done)) => Ok(Some(done.seqs)),
-        Ok(Err(e)) => Err(e.to_string()),
-        Err(_) => Err("the memory actor is gone".into()),
-    }
-}
-
-fn digest_of(events: &[Event]) -> u64 {
-    match events.first() {
-        Some(Event::ObjectObserved(o)) => o.cloud_digest,
-        _ => 0,
+        Ok(r) => Ok(Some(r?.seqs)),
+        Err(_) => Err(SimilarityError::MemoryGone),
     }
 }
 
 impl Handler<Observe> for SimilarityActor {
-    type Result = ResponseFuture<Result<Option<Range<u64>>, String>>;
+    type Result = ResponseFuture<Result<Option<Range<u64>>, SimilarityError>>;
 
     fn handle(&mut self, msg: Observe, _ctx: &mut Self::Context) -> Self::Result {
-        let events = self.registration(&msg.object, &msg.cloud, msg.source);
+        let events = registration::events(&self.comparer, &msg.object, &msg.cloud, msg.source);
         let memory = self.memory.clone();
-        Box::pin(async move {
-            let events = events?;
-            register(memory, msg.object, digest_of(&events), events).await
-        })
+        Box::pin(async move { register(memory, msg.object, events?).await })
     }
 }
 
 impl Handler<Nearest> for SimilarityActor {
-    type Result = ResponseActFuture<Self, Result<Option<(String, f32)>, String>>;
+    type Result = ResponseActFuture<Self, Result<Option<(String, f32)>, SimilarityError>>;
 
     fn handle(&mut self, msg: Nearest, _ctx: &mut Self::Context) -> Self::Result {
         Box::pin(
@@ -256,14 +228,13 @@ impl Handler<FromBus> for SimilarityActor {
         let source = ObjectSource::Vision {
             publisher: Topic::VisionCloud.service().to_string(),
         };
-        let events = self.registration(&object, &prepared, source);
+        let events = registration::events(&self.comparer, &object, &prepared, source);
         let memory = self.memory.clone();
         let name = object.clone();
         let work = async move {
-            let events = events?;
-            let seqs = register(memory.clone(), name, digest_of(&events), events).await?;
+            let seqs = register(memory.clone(), name, events?).await?;
             let s = semantic(&memory).await?;
-            Ok::<_, String>((seqs, s))
+            Ok::<_, SimilarityError>((seqs, s))
         };
         Box::pin(work.into_actor(self).map(move |res, act, _| {
             let answer = res.and_then(|(seqs, s)| {
@@ -303,7 +274,7 @@ impl Handler<FromBus> for SimilarityActor {
                         status: NearestAnswer::REJECTED,
                         distance: f32::NAN,
                         object: Text::new(&object),
-                        reason: Text::new(&reason),
+                        reason: Text::new(&reason.to_string()),
                         ..NearestAnswer::default()
                     });
                 }
@@ -328,78 +299,57 @@ pub fn start(
     listen: Listen,
     arbiter: &ArbiterHandle,
 ) -> Result<Addr<SimilarityActor>, BusError> {
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let addr = SimilarityActor::start_in_arbiter(arbiter, move |ctx| {
-        let ports = match listen {
-            Listen::Messages => Ok(None),
-            Listen::Bus(limits) => Bus::join("engram-similarity").and_then(|bus| {
-                let p = bus.publisher::<NearestAnswer>(Topic::SimilarityNearest)?;
-                let me = ctx.address();
-                let sub = engram_bus::subscribe::<engram_bus::Clouds>(
-                    "engram-similarity-clouds",
-                    Topic::VisionCloud,
-                    move |header, points| {
-                        let message = (|| {
-                            let frame = header.frame;
-                            let refused = |reason: String| FromBus::Refused {
-                                frame,
-                                object: header.name().map(str::to_string),
-                                reason,
-                            };
-                            let object = match check(header, points, limits) {
-                                Ok(o) => o.to_string(),
-                                Err(e) => return Some(refused(e.to_string())),
-                            };
-                            // Prepared straight from shared memory: the only copy is the
-                            // resampled cloud.
-                            Some(match cloud::prepare(points, CLOUD_POINTS, 0) {
-                                Ok(prepared) => FromBus::Cloud {
-                                    frame,
-                                    object,
-                                    received: points.len(),
-                                    prepared,
-                                },
-                                Err(e) => refused(e.to_string()),
-                            })
-                        })();
-                        match message.map(|m| me.try_send(m)) {
-                            None | Some(Ok(())) => true,
-                            Some(Err(SendError::Full(_))) => {
-                                tracing::warn!("similarity mailbox full: cloud dropped");
-                                true
-                            }
-                            Some(Err(SendError::Closed(_))) => false,
-                        }
-                    },
-                )?;
-                Ok(Some((p, bus, sub)))
-            }),
-        };
-        let (clouds, answers) = match ports {
-            Ok(Some((p, bus, sub))) => (Some(sub), Some((p, bus))),
-            Ok(None) => (None, None),
-            Err(e) => {
-                let _ = ready_tx.send(Err(e));
-                ctx.stop();
-                return SimilarityActor {
-                    comparer,
-                    memory,
-                    _clouds: None,
-                    answers: None,
-                };
+    engram_actor_kit::start_with_ports(
+        arbiter,
+        move |ctx: &mut Context<SimilarityActor>| {
+            let Listen::Bus(limits) = listen else {
+                return Ok(None);
+            };
+            let bus = Bus::join("engram-similarity")?;
+            let p = bus.publisher::<NearestAnswer>(Topic::SimilarityNearest)?;
+            let to_me = Forward::new(ctx.address(), "cloud");
+            let sub = engram_bus::subscribe::<engram_bus::Clouds>(
+                "engram-similarity-clouds",
+                Topic::VisionCloud,
+                move |header, points| to_me.send(from_bus(header, points, limits)),
+            )?;
+            Ok(Some((p, bus, sub)))
+        },
+        move |ports| {
+            let (clouds, answers) = match ports.flatten() {
+                Some((p, bus, sub)) => (Some(sub), Some((p, bus))),
+                None => (None, None),
+            };
+            SimilarityActor {
+                comparer,
+                memory,
+                _clouds: clouds,
+                answers,
             }
-        };
-        let _ = ready_tx.send(Ok(()));
-        SimilarityActor {
-            comparer,
-            memory,
-            _clouds: clouds,
-            answers,
-        }
-    });
-    match ready_rx.recv() {
-        Ok(Ok(())) => Ok(addr),
-        Ok(Err(e)) => Err(e),
-        Err(_) => Err(BusError::Thread(Topic::VisionCloud.service().into())),
+        },
+    )
+}
+
+/// A cloud from shared memory, checked where it lies and prepared straight from it (the
+/// only copy is the resampled cloud), or refused with the reason.
+fn from_bus(header: &CloudHeader, points: &[[f32; 3]], limits: CloudLimits) -> FromBus {
+    let frame = header.frame;
+    let refused = |reason: String| FromBus::Refused {
+        frame,
+        object: header.name().map(str::to_string),
+        reason,
+    };
+    let object = match check(header, points, limits) {
+        Ok(o) => o.to_string(),
+        Err(e) => return refused(e.to_string()),
+    };
+    match cloud::prepare(points, CLOUD_POINTS, 0) {
+        Ok(prepared) => FromBus::Cloud {
+            frame,
+            object,
+            received: points.len(),
+            prepared,
+        },
+        Err(e) => refused(e.to_string()),
     }
 }

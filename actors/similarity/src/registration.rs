@@ -1,0 +1,121 @@
+//! Registering an object in the semantic memory: the events that say so, and whether a
+//! registration is new, already known, or would silently replace another shape.
+//!
+//! Pure: the similarity actor and `engram similarity add` both go through it, so a part
+//! is registered the same way whoever registers it.
+
+use engram_events::{cloud_digest, EmbeddingComputed, Event, ObjectObserved, ObjectSource};
+use engram_similarity::cloud::{self, CloudError};
+use engram_similarity::compare::{Comparer, CLOUD_POINTS};
+use engram_store::SemanticMemory;
+
+/// Why an object could not be registered or compared.
+#[derive(Debug, thiserror::Error)]
+pub enum SimilarityError {
+    /// The cloud is unusable.
+    #[error(transparent)]
+    Cloud(#[from] CloudError),
+    /// The log refused a read or an append.
+    #[error("memory: {0}")]
+    Store(#[from] engram_store::StoreError),
+    /// The memory actor stopped.
+    #[error("the memory actor is gone")]
+    MemoryGone,
+    /// The object has no cloud to compare.
+    #[error("{0} has no usable cloud in the semantic memory")]
+    NoCloud(String),
+    /// The name is taken by another shape that this source may not replace.
+    #[error("the name {object:?} is taken by another shape ({existing}); a cloud from {incoming} does not replace it — choose another name")]
+    NameTaken {
+        /// The name.
+        object: String,
+        /// Where the known shape came from.
+        existing: String,
+        /// Where the new one comes from.
+        incoming: String,
+    },
+}
+
+/// What registering `object` with a cloud of digest `digest` from `source` amounts to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Decision {
+    /// The object is new, or its owner replaces its own shape: append the events.
+    Append,
+    /// The semantic memory already holds this very cloud for it: nothing to do.
+    Known,
+}
+
+fn describe(source: &ObjectSource) -> String {
+    match source {
+        ObjectSource::Catalogue => "the catalogue".into(),
+        ObjectSource::File { path } => format!("the file {path}"),
+        ObjectSource::Vision { publisher } => format!("the bus ({publisher})"),
+    }
+}
+
+/// Decides a registration against the semantic memory: the same cloud again is known;
+/// a catalogue part is replaced by nothing but the catalogue; a cloud from the bus never
+/// replaces a known shape (anyone on the bus can pick a name); a user's file replaces a
+/// user's file.
+pub fn decide(
+    semantic: &SemanticMemory,
+    object: &str,
+    digest: u64,
+    source: &ObjectSource,
+) -> Result<Decision, SimilarityError> {
+    let Some(known) = semantic.object(object) else {
+        return Ok(Decision::Append);
+    };
+    if known.cloud_digest == Some(digest) {
+        return Ok(Decision::Known);
+    }
+    let existing = known.source.clone();
+    let may_replace = match (&existing, source) {
+        (Some(ObjectSource::Catalogue), ObjectSource::Catalogue) => true,
+        (Some(ObjectSource::Catalogue), _) => false,
+        (_, ObjectSource::Vision { .. }) => false,
+        _ => true,
+    };
+    if may_replace {
+        Ok(Decision::Append)
+    } else {
+        Err(SimilarityError::NameTaken {
+            object: object.to_string(),
+            existing: existing.as_ref().map_or("unknown".into(), describe),
+            incoming: describe(source),
+        })
+    }
+}
+
+/// The events that register `object` with the cloud `raw`: its prepared cloud
+/// (`ObjectObserved`) and, when the comparer embeds, its embedding.
+pub fn events(
+    comparer: &Comparer,
+    object: &str,
+    raw: &[[f32; 3]],
+    source: ObjectSource,
+) -> Result<Vec<Event>, SimilarityError> {
+    let prepared = cloud::prepare(raw, CLOUD_POINTS, 0)?;
+    let mut events = vec![Event::ObjectObserved(ObjectObserved {
+        object: object.to_string(),
+        source,
+        cloud_digest: cloud_digest(&prepared),
+        cloud: prepared.clone(),
+    })];
+    if let Some(vector) = comparer.embedding(&prepared) {
+        events.push(Event::EmbeddingComputed(EmbeddingComputed {
+            object: object.to_string(),
+            model_id: comparer.model_id().to_string(),
+            vector,
+        }));
+    }
+    Ok(events)
+}
+
+/// The digest and source of a registration's `ObjectObserved`.
+pub fn identity(events: &[Event]) -> Option<(u64, &ObjectSource)> {
+    match events.first() {
+        Some(Event::ObjectObserved(o)) => Some((o.cloud_digest, &o.source)),
+        _ => None,
+    }
+}
