@@ -123,3 +123,67 @@ fn a_life_killed_mid_run_continues_where_it_stopped() {
     }
     assert!(ok(dir.path(), &["verify"]).contains("log ok"));
 }
+
+#[test]
+fn a_life_never_adopts_an_open_run_of_another_parameter_space() {
+    // Regression: an interrupted `optimize` run on a 2-D space with `--object peg` was
+    // picked up by `life`, every trial refused, the run marked finished, the peg never
+    // tuned.
+    let dir = tempfile::tempdir().unwrap();
+    let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures");
+    let evaluator = format!("python3 {fixtures}/evaluator.py --always-fail");
+    let out = common::engram(
+        dir.path(),
+        &[
+            "optimize",
+            "--space",
+            &format!("{fixtures}/branin.toml"),
+            "--object",
+            "peg",
+            "--budget",
+            "4,2,2",
+            "--max-failures",
+            "2",
+            "--seed",
+            "3",
+            "--evaluator",
+            &evaluator,
+        ],
+    );
+    assert!(!out.status.success(), "the optimize run should stop open");
+    let out = ok(
+        dir.path(),
+        &[
+            "life",
+            "--parts",
+            "peg",
+            "--budget",
+            "4,2,2",
+            "--attempts",
+            "2",
+            "--json",
+        ],
+    );
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(summary["runs"][0]["part"], "peg");
+    assert_ne!(summary["runs"][0]["run"], 0, "life adopted the 2-D run 0");
+    let runs = episodic(dir.path());
+    let two_d = runs.iter().find(|r| r["run"] == 0).unwrap();
+    assert_eq!(
+        two_d["finished_seq"],
+        serde_json::Value::Null,
+        "the foreign run was left alone: {two_d}"
+    );
+}
+
+#[test]
+fn an_absurd_trial_timeout_is_refused_before_anything_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::engram(
+        dir.path(),
+        &["life", "--quick", "--trial-timeout", "100000000years"],
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--trial-timeout"));
+    assert!(episodic(dir.path()).is_empty());
+}

@@ -253,3 +253,62 @@ fn parallel_proposals_use_several_evaluators() {
     let iterations: Vec<u64> = t.iter().map(|t| t["iteration"].as_u64().unwrap()).collect();
     assert_eq!(iterations, (0..21).collect::<Vec<_>>());
 }
+
+#[test]
+fn sigterm_stops_the_run_cleanly_and_takes_the_evaluator_with_it() {
+    // Regression: SIGTERM to `optimize` orphaned the evaluator (ctrlc lacked its
+    // `termination` feature), and at the end of a run the evaluator was killed instead
+    // of being told.
+    let dir = tempfile::tempdir().unwrap();
+    let pids = dir.path().join("pids");
+    let script = format!(
+        "echo $$ >> '{}'; while read l; do sleep 0.2; echo '{{\"score\": 1}}'; done",
+        pids.display()
+    );
+    let space = fixture("branin.toml");
+    let mut child = common::command(&dir.path().join("data"))
+        .args([
+            "optimize",
+            "--space",
+            space.to_str().unwrap(),
+            "--budget",
+            "30,10,3",
+            "--seed",
+            "1",
+            "--evaluator",
+            &format!("sh -c {}", shlex_quote(&script)),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while !pids.exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the evaluator never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(600));
+    // SAFETY: sends a signal to the child we spawned.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+    }
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "stopped as by Ctrl-C");
+    let pid: libc::pid_t = std::fs::read_to_string(&pids)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    // SAFETY: signal 0 only asks whether the process exists.
+    let alive = unsafe { libc::kill(pid, 0) } == 0;
+    assert!(!alive, "the evaluator {pid} outlived engram");
+    let done = trials(&dir.path().join("data")).len();
+    assert!(done > 0 && done < 43, "{done} trials");
+}
+
+fn shlex_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', "'\\''"))
+}

@@ -34,6 +34,12 @@ pub enum ValidationError {
         /// Its length in bytes.
         len: usize,
     },
+    /// A name holds a control character (an escape sequence, a newline).
+    #[error("{field}: a name may not hold control characters")]
+    ControlCharacter {
+        /// The field.
+        field: &'static str,
+    },
     /// A number is NaN or infinite.
     #[error("{field}: value {value} is not finite")]
     NotFinite {
@@ -98,6 +104,10 @@ fn name(field: &'static str, s: &str) -> Result {
             field,
             len: s.len(),
         });
+    }
+    // Names are printed in tables and used in file names: no escape sequences.
+    if s.chars().any(char::is_control) {
+        return Err(ValidationError::ControlCharacter { field });
     }
     Ok(())
 }
@@ -207,11 +217,8 @@ impl RunStarted {
         if self.parallel == 0 {
             return Err(ValidationError::Inconsistent("parallel must be at least 1"));
         }
-        limit("arm", self.arm.len(), NAME_BYTES_MAX)?;
-        if self.arm.chars().any(char::is_control) {
-            return Err(ValidationError::Inconsistent(
-                "arm holds a control character",
-            ));
+        if !self.arm.is_empty() {
+            name("arm", &self.arm)?;
         }
         limit(
             "transferred",

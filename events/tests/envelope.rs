@@ -99,6 +99,17 @@ fn invalid_events_are_refused_before_encoding() {
 }
 
 #[test]
+fn names_with_control_characters_are_refused() {
+    // Regression: names with escape sequences were printed raw into terminals.
+    let Event::ObjectObserved(mut o) = samples::samples()[0].clone() else {
+        unreachable!()
+    };
+    o.object = "peg\u{1b}[2J".into();
+    let err = envelope::encode(0, 0, &Event::ObjectObserved(o)).unwrap_err();
+    assert!(err.to_string().contains("control"), "{err}");
+}
+
+#[test]
 fn bad_spaces_name_the_problem() {
     let mut space = samples::space();
     space.params[1].low = 50.0;

@@ -7,7 +7,7 @@ use engram_evaluator_actor::EvaluatorActor;
 use engram_events::{Event, ParamSpace};
 use engram_memory_actor::{Append, MemoryActor, Read};
 use engram_optimizer_actor::{OptimizerActor, OptimizerSettings};
-use engram_robot_actor::Backend;
+use engram_robot_actor::{Backend, Robots};
 use engram_similarity::compare::Comparer;
 use engram_similarity_actor::{Listen, SimilarityActor};
 use engram_store::{Store, StoreError};
@@ -49,6 +49,7 @@ pub struct Actors {
     pub optimizer: Addr<OptimizerActor>,
     /// The in-process evaluator, when there is one.
     pub evaluator: Option<Addr<EvaluatorActor>>,
+    robots: Option<Robots>,
     arbiters: Vec<Arbiter>,
 }
 
@@ -79,11 +80,11 @@ impl Actors {
                     actor: "optimizer",
                     source,
                 })?;
-        let evaluator = match config.evaluator {
-            Some(e) => Some(
-                engram_evaluator_actor::start(
-                    e.backend,
-                    e.robots,
+        let (evaluator, robots) = match config.evaluator {
+            Some(e) => {
+                let robots = engram_robot_actor::start(e.backend, e.robots);
+                let evaluator = engram_evaluator_actor::start(
+                    robots.addr.clone(),
                     e.space,
                     "engram-evaluator",
                     &arbiters[3].handle(),
@@ -91,15 +92,17 @@ impl Actors {
                 .map_err(|source| LifeError::Start {
                     actor: "evaluator",
                     source,
-                })?,
-            ),
-            None => None,
+                })?;
+                (Some(evaluator), Some(robots))
+            }
+            None => (None, None),
         };
         Ok(Actors {
             memory,
             similarity,
             optimizer,
             evaluator,
+            robots,
             arbiters,
         })
     }
@@ -127,13 +130,15 @@ impl Actors {
     }
 
     /// Stops every actor and waits for their threads (ports are released, the store
-    /// is closed).
-    pub fn stop(self) {
+    /// is closed, the robots' child processes have ended). Run it in the actix system
+    /// that started them (`system.block_on(actors.stop())`).
+    pub async fn stop(self) {
         let Actors {
             memory,
             similarity,
             optimizer,
             evaluator,
+            robots,
             arbiters,
         } = self;
         drop((memory, similarity, optimizer, evaluator));
@@ -142,6 +147,11 @@ impl Actors {
         }
         for a in arbiters {
             let _ = a.join();
+        }
+        if let Some(robots) = robots {
+            if !robots.stop(engram_robot_actor::STOP_TIMEOUT).await {
+                tracing::warn!("a robot did not stop in time");
+            }
         }
     }
 }

@@ -94,8 +94,10 @@ fn evaluator(backend: Backend) -> anyhow::Result<ExitCode> {
     let system = actix_rt::System::new();
     let arbiter = Arbiter::new();
     let handle = arbiter.handle();
+    let robots = engram_robot_actor::start(backend, 1);
+    let robot = robots.addr.clone();
     let addr = system.block_on(async move {
-        engram_evaluator_actor::start(backend, 1, grasp_space(), "engram-evaluator", &handle)
+        engram_evaluator_actor::start(robot, grasp_space(), "engram-evaluator", &handle)
     })?;
     println!(
         "evaluator ready: answering {} on {} (Ctrl-C to stop)",
@@ -104,6 +106,7 @@ fn evaluator(backend: Backend) -> anyhow::Result<ExitCode> {
     );
     serve_until_stopped(&system, vec![arbiter]);
     drop(addr);
+    system.block_on(robots.stop(engram_robot_actor::STOP_TIMEOUT));
     Ok(ExitCode::SUCCESS)
 }
 

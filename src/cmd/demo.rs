@@ -195,7 +195,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         }
         Ok(())
     });
-    actors.stop();
+    system.block_on(actors.stop());
     result?;
     let store = super::open(data)?;
     println!(

@@ -156,6 +156,12 @@ pub struct Setup {
 /// `engram life`: builds the life asked for and lives it on the log in `data`.
 pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     let defaults = if args.quick { QUICK } else { FULL };
+    let max = engram_optimizer_actor::TRIAL_TIMEOUT_MAX;
+    anyhow::ensure!(
+        !args.trial_timeout.is_zero() && args.trial_timeout <= max,
+        "--trial-timeout must be more than 0 and at most {}",
+        humantime::format_duration(max)
+    );
     let arm = Arm {
         name: String::new(),
         transfer_count: match args.transfer {
@@ -230,7 +236,7 @@ pub fn live(store: Store, args: Setup) -> anyhow::Result<ExitCode> {
     ));
     observer.1.finish_and_clear();
     let procedural = system.block_on(actors.read(|s| s.with_memories(|m| m.procedural().clone())));
-    actors.stop();
+    system.block_on(actors.stop());
     let report = report?;
     if let Some((run, part, stop)) = &report.stopped {
         return match stop {

@@ -115,6 +115,8 @@ pub fn episodic(
                 "object": r.object,
                 "started_seq": r.started_seq,
                 "finished_seq": r.finished_seq,
+                "space": r.space.map(|d| d.to_string()),
+                "arm": r.arm,
                 "trials": list,
             }));
         } else if run.is_some() {

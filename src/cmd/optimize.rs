@@ -182,7 +182,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         Box::new(move |status| progress::show(&shown, status)),
     ));
     bar.finish_and_clear();
-    actors.stop();
+    system.block_on(actors.stop());
     match report?.ending {
         Ending::Finished(finished) => {
             print_finished(&started, &finished, args.json);

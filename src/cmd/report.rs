@@ -45,6 +45,29 @@ fn curves(title: &str, groups: &[(String, Vec<&RunRecord>)]) -> Figure {
     }
 }
 
+/// An object name made safe as part of a file name: letters, digits, `-`, `_` and `.`
+/// stay, everything else (a `/`, a control character) becomes `_`, and a leading `.`
+/// too, so no name can leave the output folder or hide there (`..`, `cell-1/peg`).
+pub fn file_stem(name: &str) -> String {
+    let mut stem: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if stem.starts_with('.') {
+        stem.replace_range(..1, "_");
+    }
+    if stem.is_empty() {
+        stem.push('_');
+    }
+    stem
+}
+
 fn write(out: &Path, name: &str, fig: &Figure) -> anyhow::Result<()> {
     let svg = plot::svg(fig)?;
     std::fs::write(out.join(format!("{name}.svg")), svg)?;
@@ -86,7 +109,7 @@ pub fn figures(facts: &LogFacts) -> Vec<(String, Figure)> {
             .cloned()
             .collect();
         figs.push((
-            format!("curves_{o}"),
+            format!("curves_{}", file_stem(o)),
             curves(&format!("{o}: mean of max(Q3) of % success"), &mine),
         ));
     }
@@ -168,4 +191,21 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         out.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::file_stem;
+
+    #[test]
+    fn object_names_never_escape_the_report_folder() {
+        assert_eq!(file_stem("peg"), "peg");
+        assert_eq!(file_stem("cell-1/peg"), "cell-1_peg");
+        assert_eq!(file_stem("../../etc/passwd"), "_._.._etc_passwd");
+        assert_eq!(file_stem(".."), "_.");
+        assert_eq!(file_stem("a\u{1b}[2Jb"), "a__2Jb");
+        for stem in ["/", "..", "a/../b", "\u{0}"].map(file_stem) {
+            assert!(!stem.contains('/') && !stem.starts_with('.'), "{stem}");
+        }
+    }
 }

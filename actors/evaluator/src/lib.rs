@@ -129,17 +129,15 @@ fn micros(d: std::time::Duration) -> u64 {
     u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
 }
 
-/// Starts `robots` robots with `backend` (each on a thread of its own: that many trials
-/// are evaluated at once) and an evaluator driving them on `arbiter`; `node_name` names
-/// the evaluator on the bus. Returns once it is listening.
+/// Starts an evaluator driving `robot` (see `engram_robot_actor::start`: as many robots
+/// as trials are evaluated at once) on `arbiter`; `node_name` names the evaluator on
+/// the bus. Returns once it is listening.
 pub fn start(
-    backend: engram_robot_actor::Backend,
-    robots: usize,
+    robot: Addr<RobotActor>,
     space: ParamSpace,
     node_name: &str,
     arbiter: &ArbiterHandle,
 ) -> Result<Addr<EvaluatorActor>, BusError> {
-    let robot = engram_robot_actor::start(backend, robots);
     let name = node_name.to_string();
     let addr = engram_actor_kit::start_with_ports(
         arbiter,

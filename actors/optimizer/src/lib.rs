@@ -116,6 +116,10 @@ struct Driving {
     reply: oneshot::Sender<Result<RunReport, DriveError>>,
 }
 
+/// Longest trial timeout the actor arms (30 days): a longer one would overflow the
+/// timer's clock arithmetic; the command line refuses it before anything is recorded.
+pub const TRIAL_TIMEOUT_MAX: Duration = Duration::from_secs(30 * 24 * 3600);
+
 /// Settings of the optimizer actor.
 #[derive(Debug, Clone)]
 pub struct OptimizerSettings {
@@ -220,20 +224,23 @@ impl OptimizerActor {
         if publisher.send(request)? == 0 {
             tracing::debug!(iteration, "no evaluator is listening yet");
         }
-        ctx.run_later(self.settings.trial_timeout, move |act, ctx| {
-            let waiting = act
-                .driving
-                .as_ref()
-                .is_some_and(|d| d.run.started().run == run && d.out.contains_key(&iteration));
-            if waiting {
-                let why = format!(
+        ctx.run_later(
+            self.settings.trial_timeout.min(TRIAL_TIMEOUT_MAX),
+            move |act, ctx| {
+                let waiting = act
+                    .driving
+                    .as_ref()
+                    .is_some_and(|d| d.run.started().run == run && d.out.contains_key(&iteration));
+                if waiting {
+                    let why = format!(
                     "no evaluator answered within {:?} (is one running? `engram actor evaluator`)",
                     act.settings.trial_timeout
                 );
-                tracing::warn!(run, iteration, "{why}");
-                act.answered(ctx, iteration, Evaluation::Failed(why), 0);
-            }
-        });
+                    tracing::warn!(run, iteration, "{why}");
+                    act.answered(ctx, iteration, Evaluation::Failed(why), 0);
+                }
+            },
+        );
         Ok(())
     }
 

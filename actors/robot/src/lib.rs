@@ -63,11 +63,13 @@ enum Worker {
 /// The robot actor.
 pub struct RobotActor {
     worker: Worker,
+    /// Held while this robot (and its backend: a child process) lives.
+    _alive: Arc<()>,
 }
 
 impl RobotActor {
-    /// A robot using `backend`.
-    pub fn new(backend: &Backend) -> RobotActor {
+    /// A robot using `backend`; it holds `alive` until it is gone.
+    pub fn new(backend: &Backend, alive: Arc<()>) -> RobotActor {
         let worker = match backend {
             Backend::Sim(c) => Worker::Sim(c.clone()),
             Backend::External { argv, timeout } => {
@@ -75,7 +77,10 @@ impl RobotActor {
             }
             Backend::Function(f) => Worker::Function(f.clone()),
         };
-        RobotActor { worker }
+        RobotActor {
+            worker,
+            _alive: alive,
+        }
     }
 }
 
@@ -167,8 +172,42 @@ impl Handler<Grasp> for RobotActor {
     }
 }
 
+/// Robots started by [`start`]: their address, and a way to wait until every one of
+/// them (and its backend's child process) is gone.
+pub struct Robots {
+    /// Where grasp jobs go (to whichever robot is free).
+    pub addr: Addr<RobotActor>,
+    alive: Arc<()>,
+}
+
+impl Robots {
+    /// Drops the address and waits up to `timeout` for every robot to end: an external
+    /// backend's child gets its grace period to exit by itself before the process goes.
+    /// Must run inside the actix system (whose arbiter hands the robots their end).
+    pub async fn stop(self, timeout: Duration) -> bool {
+        let Robots { addr, alive } = self;
+        drop(addr);
+        let deadline = Instant::now() + timeout;
+        while Arc::strong_count(&alive) > 1 {
+            if Instant::now() >= deadline {
+                return false;
+            }
+            actix::clock::sleep(Duration::from_millis(10)).await;
+        }
+        true
+    }
+}
+
+/// How long [`Robots::stop`] should wait: an external child's grace and its group's end.
+pub const STOP_TIMEOUT: Duration = Duration::from_secs(4);
+
 /// Starts `robots` robots (at least one), each on a thread of its own with its own
 /// backend; a grasp job goes to whichever is free.
-pub fn start(backend: Backend, robots: usize) -> Addr<RobotActor> {
-    SyncArbiter::start(robots.max(1), move || RobotActor::new(&backend))
+pub fn start(backend: Backend, robots: usize) -> Robots {
+    let alive = Arc::new(());
+    let token = alive.clone();
+    let addr = SyncArbiter::start(robots.max(1), move || {
+        RobotActor::new(&backend, token.clone())
+    });
+    Robots { addr, alive }
 }

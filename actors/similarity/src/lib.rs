@@ -27,9 +27,14 @@ pub use cloud_check::{check, CloudLimits, CloudRejected};
 use engram_similarity::compare::{Comparer, Descriptor, CLOUD_POINTS};
 pub use registration::{Decision, SimilarityError};
 
+/// Most clouds from the bus registered per minute (a flood is refused, by name).
+pub const BUS_REGISTRATIONS_PER_MINUTE: usize = 120;
+
 /// The similarity actor.
 pub struct SimilarityActor {
     comparer: Comparer,
+    /// Registrations of clouds from the bus, rate-limited.
+    bus_limit: registration::RateLimit,
     memory: Addr<MemoryActor>,
     // Dropped in this order: the clouds' thread, the publisher, its node.
     _clouds: Option<Subscription>,
@@ -128,6 +133,18 @@ impl SimilarityActor {
         Ok(best)
     }
 
+    /// Answers `frame` with a refusal saying why.
+    fn refuse(&self, frame: u64, object: &str, reason: &str) {
+        self.answer(NearestAnswer {
+            frame,
+            status: NearestAnswer::REJECTED,
+            distance: f32::NAN,
+            object: Text::new(object),
+            reason: Text::new(reason),
+            ..NearestAnswer::default()
+        });
+    }
+
     fn answer(&self, a: NearestAnswer) {
         if let Some((p, _)) = &self.answers {
             if let Err(e) = p.send(a) {
@@ -208,14 +225,7 @@ impl Handler<FromBus> for SimilarityActor {
                     "refused a cloud from {}: {reason}",
                     Topic::VisionCloud.service()
                 );
-                self.answer(NearestAnswer {
-                    frame,
-                    status: NearestAnswer::REJECTED,
-                    distance: f32::NAN,
-                    object: Text::new(object.as_deref().unwrap_or("")),
-                    reason: Text::new(&reason),
-                    ..NearestAnswer::default()
-                });
+                self.refuse(frame, object.as_deref().unwrap_or(""), &reason);
                 return Box::pin(actix::fut::ready(()));
             }
             FromBus::Cloud {
@@ -225,6 +235,14 @@ impl Handler<FromBus> for SimilarityActor {
                 prepared,
             } => (frame, object, received, prepared),
         };
+        if !self.bus_limit.admit(std::time::Instant::now()) {
+            let reason = format!(
+                "more than {BUS_REGISTRATIONS_PER_MINUTE} clouds a minute from the bus: refused"
+            );
+            tracing::warn!(frame, object = object.as_str(), "{reason}");
+            self.refuse(frame, &object, &reason);
+            return Box::pin(actix::fut::ready(()));
+        }
         let source = ObjectSource::Vision {
             publisher: Topic::VisionCloud.service().to_string(),
         };
@@ -269,14 +287,7 @@ impl Handler<FromBus> for SimilarityActor {
                         object = object.as_str(),
                         "could not register a cloud: {reason}"
                     );
-                    act.answer(NearestAnswer {
-                        frame,
-                        status: NearestAnswer::REJECTED,
-                        distance: f32::NAN,
-                        object: Text::new(&object),
-                        reason: Text::new(&reason.to_string()),
-                        ..NearestAnswer::default()
-                    });
+                    act.refuse(frame, &object, &reason.to_string());
                 }
             }
         }))
@@ -322,6 +333,10 @@ pub fn start(
             };
             SimilarityActor {
                 comparer,
+                bus_limit: registration::RateLimit::new(
+                    BUS_REGISTRATIONS_PER_MINUTE,
+                    std::time::Duration::from_secs(60),
+                ),
                 memory,
                 _clouds: clouds,
                 answers,

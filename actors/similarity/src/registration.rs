@@ -36,6 +36,42 @@ pub enum SimilarityError {
     },
 }
 
+/// At most `max` admissions in any `window`: how many clouds from the bus may be
+/// registered, so a flood of clouds cannot grow the log (or the memory) without bound.
+#[derive(Debug, Clone)]
+pub struct RateLimit {
+    window: std::time::Duration,
+    max: usize,
+    recent: std::collections::VecDeque<std::time::Instant>,
+}
+
+impl RateLimit {
+    /// At most `max` per `window`.
+    pub fn new(max: usize, window: std::time::Duration) -> RateLimit {
+        RateLimit {
+            window,
+            max,
+            recent: std::collections::VecDeque::with_capacity(max),
+        }
+    }
+
+    /// Whether one more may be admitted at `now` (and, if so, counts it).
+    pub fn admit(&mut self, now: std::time::Instant) -> bool {
+        while self
+            .recent
+            .front()
+            .is_some_and(|t| now.duration_since(*t) >= self.window)
+        {
+            self.recent.pop_front();
+        }
+        if self.recent.len() >= self.max {
+            return false;
+        }
+        self.recent.push_back(now);
+        true
+    }
+}
+
 /// What registering `object` with a cloud of digest `digest` from `source` amounts to.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Decision {
@@ -117,5 +153,20 @@ pub fn identity(events: &[Event]) -> Option<(u64, &ObjectSource)> {
     match events.first() {
         Some(Event::ObjectObserved(o)) => Some((o.cloud_digest, &o.source)),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn the_rate_limit_admits_max_per_window_and_recovers() {
+        let mut limit = RateLimit::new(3, Duration::from_secs(60));
+        let t0 = Instant::now();
+        assert!((0..3).all(|i| limit.admit(t0 + Duration::from_millis(i))));
+        assert!(!limit.admit(t0 + Duration::from_secs(1)));
+        assert!(limit.admit(t0 + Duration::from_secs(61)));
     }
 }
