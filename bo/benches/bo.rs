@@ -24,7 +24,11 @@ fn median(mut v: Vec<Duration>) -> f64 {
 
 fn main() {
     println!("proposal latency (refit by MLE + EQI maximisation by CMA-ES), d = 9, 9 seeds");
-    for n in [18u32, 30, 50, 80] {
+    let sizes: Vec<u32> = std::env::var("ENGRAM_BENCH_N")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![18, 30, 50, 80]);
+    for n in sizes {
         let mut proposals = Vec::new();
         let mut fits = Vec::new();
         for seed in 0..9 {

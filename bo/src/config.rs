@@ -83,6 +83,10 @@ pub struct BoConfigBuilder {
     config: BoConfig,
 }
 
+/// Most trials one run may hold: far beyond any budget a robot can spend, and far from
+/// the `u32` arithmetic of iterations.
+pub const TRIALS_MAX: u32 = 100_000;
+
 impl BoConfig {
     /// A builder for a `dim`-dimensional run with the paper's defaults: budget
     /// 18/50/12, EQI with β = 0.7, Matérn 3/2, maximisation, seed 0.
@@ -248,6 +252,9 @@ impl BoConfigBuilder {
             final_evals,
             why,
         };
+        if u64::from(init) + u64::from(infill) + u64::from(final_evals) > u64::from(TRIALS_MAX) {
+            return Err(bad("a run holds at most TRIALS_MAX (100 000) trials"));
+        }
         if c.budget.total() == 0 {
             return Err(bad("the budget is empty"));
         }

@@ -263,8 +263,19 @@ fn check(x: &[Vec<f64>], y: &[f64]) -> Result<usize, GpError> {
             return Err(GpError::NotFinite(index));
         }
     }
+    if d == 0 || d > DIM_MAX {
+        return Err(GpError::DimensionMismatch {
+            index: 0,
+            expected: DIM_MAX,
+            got: d,
+        });
+    }
     Ok(d)
 }
+
+/// Most dimensions a GP takes (prediction keeps its per-dimension distances on the
+/// stack); the same as the events' `PARAMS_MAX`.
+pub const DIM_MAX: usize = 64;
 
 fn standardise(y: &[f64]) -> (Vec<f64>, f64, f64) {
     let n = y.len() as f64;
@@ -378,6 +389,10 @@ impl Gp {
         let l = f.l;
         let mut linv_one = vec![1.0; n];
         dense::forward_solve(&l, n, &mut linv_one);
+        // The shapes every prediction relies on; cheap, so kept in release.
+        assert_eq!(flat.len(), n * d, "GP design is not n × d");
+        assert_eq!(l.len(), n * n, "GP Cholesky factor is not n × n");
+        assert_eq!(f.w.len(), n, "GP weights are not n");
         Ok(Gp {
             kernel,
             d,
@@ -440,8 +455,16 @@ impl Gp {
 
     fn predict_with(&self, x: &[f64], a: &mut [f64]) -> Prediction {
         let (n, d) = (self.n, self.d);
-        let mut h = [0.0f64; 64];
-        let h = &mut h[..d.min(64)];
+        // A point of another dimension would be silently cut short by the zips below.
+        assert_eq!(
+            x.len(),
+            d,
+            "GP of dimension {d} asked at a point of dimension {}",
+            x.len()
+        );
+        assert!(d <= DIM_MAX && a.len() == n);
+        let mut h = [0.0f64; DIM_MAX];
+        let h = &mut h[..d];
         let mut mean = 0.0;
         for ((xi, wi), ai) in self.x.chunks_exact(d).zip(&self.w).zip(a.iter_mut()) {
             for ((hk, xk), xik) in h.iter_mut().zip(x).zip(xi) {

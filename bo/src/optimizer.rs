@@ -108,10 +108,20 @@ pub struct Optimizer {
 impl Optimizer {
     /// A new run: draws the maximin LHS and appends the transferred points to it.
     pub fn new(config: BoConfig) -> Optimizer {
+        // The builder refused this already; checked again where the arithmetic is.
+        assert!(
+            config.transferred.len() <= config.budget.init as usize,
+            "more transferred points than the initial design holds"
+        );
         let n_lhs = config.budget.init as usize - config.transferred.len();
         let mut rng = Rng::stream(config.seed, Purpose::Design, 0);
         let mut design = maximin_lhs(n_lhs, config.dim, &mut rng);
         design.extend(config.transferred.iter().cloned());
+        assert_eq!(
+            design.len(),
+            config.budget.init as usize,
+            "design size != budget.init"
+        );
         Optimizer {
             config,
             design,

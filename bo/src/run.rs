@@ -377,6 +377,9 @@ impl Run {
         let evaluation = event.evaluation();
         self.opt.tell(event.iteration, &evaluation)?;
         self.next_commit += 1;
+        // Commits never overtake releases, releases never overtake what was asked.
+        assert!(self.next_commit <= self.next_release);
+        assert!(self.next_release <= self.opt.next_iteration());
         match evaluation {
             Evaluation::Score { .. } => self.failures_in_a_row = 0,
             Evaluation::Failed(_) => self.failures_in_a_row += 1,

@@ -112,6 +112,8 @@ impl Budget {
 
     /// Total number of evaluations.
     pub fn total(&self) -> u32 {
-        self.init + self.infill + self.final_evals
+        self.init
+            .saturating_add(self.infill)
+            .saturating_add(self.final_evals)
     }
 }

@@ -293,6 +293,11 @@ impl Store {
             batch.insert(&block_start.to_be_bytes(), block);
         }
         let end = first + events.len() as u64;
+        // Paired with the gap check of every read: seqs are assigned contiguously here.
+        assert_eq!(
+            writer.next_seq, first,
+            "the writer's next seq moved under its lock"
+        );
         let written = self
             .inner
             .log
@@ -307,7 +312,10 @@ impl Store {
             return Err(e);
         }
         writer.next_seq = end;
-        *lock(&self.inner.committed) = end;
+        let mut committed = lock(&self.inner.committed);
+        assert!(*committed <= end, "committed seq went backwards");
+        *committed = end;
+        drop(committed);
         self.inner.wake.notify_all();
         Ok(first..end)
     }

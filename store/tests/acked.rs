@@ -21,19 +21,6 @@ fn fill(dir: &std::path::Path, n: u32) {
     }
 }
 
-fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 #[test]
 fn a_log_shorter_than_acknowledged_is_refused_and_verify_names_the_loss() {
     // Regression: after a crash, one flipped bit made sled drop a suffix of the log;
@@ -44,7 +31,7 @@ fn a_log_shorter_than_acknowledged_is_refused_and_verify_names_the_loss() {
     let short = dir.path().join("short");
     fill(&short, 16);
     let long = dir.path().join("long");
-    copy_dir(&short, &long);
+    common::fault::copy_dir(&short, &long);
     {
         let store = Store::open(&long).unwrap();
         let mut rng = common::Rng(6);
@@ -107,7 +94,7 @@ fn a_damaged_byte_anywhere_never_opens_as_a_shorter_log() {
     let len = std::fs::metadata(&db).unwrap().len();
     for k in 1..24u64 {
         let copy = dir.path().join(format!("bad{k}"));
-        copy_dir(&good, &copy);
+        common::fault::copy_dir(&good, &copy);
         let path = copy.join("store").join("db");
         let mut bytes = std::fs::read(&path).unwrap();
         let at = (len * k / 24) as usize;

@@ -5,128 +5,48 @@ mod common;
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use engram_events::Event;
 use engram_store::Store;
 
 const CHILD_DIR_ENV: &str = "ENGRAM_CRASH_CHILD_DIR";
 
-/// The event the writer appends at `seq`: a pure function of `seq`, so the parent can
-/// check every survivor's content.
-fn event_at(seq: u64) -> Event {
-    let mut rng = common::Rng(seq);
-    common::trial(
-        &mut rng,
-        seq / 80,
-        (seq % 80) as u32,
-        engram_events::Phase::Infill,
-        9,
-    )
-}
-
-/// Not a test: the child process of `killed_writers_lose_no_acknowledged_event`.
-/// Appends forever (singly and in batches), printing each acknowledged seq.
+/// Not a test: the writer process of the fault-injection test.
 #[test]
 #[ignore = "child process of the crash test; run by it"]
 fn crash_child_writer() {
     let dir = std::env::var_os(CHILD_DIR_ENV).expect("run by the crash test");
-    let store = Store::open(dir).unwrap();
-    let mut n = 0u64;
-    loop {
-        let next = store.next_seq();
-        if n % 5 == 4 {
-            let batch: Vec<Event> = (next..next + 16).map(event_at).collect();
-            let range = store.append_batch(&batch).unwrap();
-            println!("ack {}", range.end - 1);
-        } else {
-            let seq = store.append(&event_at(next)).unwrap();
-            println!("ack {seq}");
-        }
-        n += 1;
-    }
+    common::fault::writer(std::path::Path::new(&dir));
 }
 
+/// Kills a writer at random moments; after each kill every acknowledged event is there;
+/// a copy with one damaged byte is reported or intact, never silently shorter. A few
+/// rounds here (`ENGRAM_FAULT_ROUNDS`, default 4); many in `cargo bench -p engram-store
+/// --bench faults`. `ENGRAM_FAULT_SEED` replays a failing seed.
 #[test]
-fn killed_writers_lose_no_acknowledged_event() {
-    let seed = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos() as u64;
-    println!("crash test seed {seed}");
-    let mut rng = common::Rng(seed);
+fn killed_writers_and_damaged_bytes_lose_no_acknowledged_event_silently() {
+    let seed = common::fault::seed();
+    let rounds = std::env::var("ENGRAM_FAULT_ROUNDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4);
     let dir = tempfile::tempdir().unwrap();
     let exe = std::env::current_exe().unwrap();
-    let mut acked_max: Option<u64> = None;
-    for round in 0..6 {
-        let mut child = Command::new(&exe)
-            .args([
-                "--ignored",
-                "--exact",
-                "crash_child_writer",
-                "--nocapture",
-                "--test-threads=1",
-            ])
-            .env(CHILD_DIR_ENV, dir.path())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let stdout = child.stdout.take().unwrap();
-        let acks_wanted = 1 + rng.next_u64() % 200;
-        let extra_delay = Duration::from_micros(rng.next_u64() % 3_000);
-        let mut acks = 0;
-        let started = Instant::now();
-        let mut lines = BufReader::new(stdout).lines();
-        while acks < acks_wanted && started.elapsed() < Duration::from_secs(60) {
-            let Some(Ok(line)) = lines.next() else { break };
-            if let Some(seq) = line.strip_prefix("ack ") {
-                let seq: u64 = seq.trim().parse().unwrap();
-                assert!(acked_max.is_none_or(|m| seq > m), "acks must increase");
-                acked_max = Some(seq);
-                acks += 1;
-            }
-        }
-        std::thread::sleep(extra_delay);
-        child.kill().unwrap(); // SIGKILL on Unix
-                               // Acks printed before the kill but not yet read still count as acknowledged.
-        for line in lines.map_while(Result::ok) {
-            if let Some(seq) = line.strip_prefix("ack ") {
-                acked_max = Some(seq.trim().parse().unwrap());
-            }
-        }
-        child.wait().unwrap();
-        assert!(
-            acks > 0,
-            "round {round}: the writer acknowledged nothing (seed {seed})"
-        );
-
-        let store = Store::open(dir.path()).unwrap();
-        let report = store.verify().unwrap();
-        assert!(
-            report.is_ok(),
-            "round {round} seed {seed}: {:?}",
-            report.first_problem
-        );
-        let acked = acked_max.unwrap();
-        assert!(
-            store.next_seq() > acked,
-            "round {round} seed {seed}: acknowledged {acked} but the log ends at {}",
-            store.next_seq()
-        );
-        for record in store.read_from(0) {
-            let record = record.unwrap();
-            assert_eq!(
-                record.event,
-                event_at(record.seq),
-                "seq {} (seed {seed})",
-                record.seq
-            );
-        }
-        // Memories catch up over whatever the crash left behind.
-        let trials = store.with_memories(|m| m.episodic().trial_count()).unwrap();
-        assert_eq!(trials as u64, store.next_seq());
-    }
+    let store_dir = dir.path().join("store-under-test");
+    let stats = common::fault::run(dir.path(), seed, rounds, || {
+        let mut c = Command::new(&exe);
+        c.args([
+            "--ignored",
+            "--exact",
+            "crash_child_writer",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(CHILD_DIR_ENV, &store_dir);
+        c
+    });
+    println!("{stats:?}");
+    assert_eq!(stats.kills_survived, u64::from(rounds));
 }
 
 /// Not a test: holds the store open until killed, for the lock test.

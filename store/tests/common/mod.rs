@@ -1,6 +1,8 @@
 //! A synthetic but well-formed lifelong log, shared by the store tests and bench.
 #![allow(dead_code)]
 
+pub mod fault;
+
 use engram_events::*;
 
 /// A tiny deterministic generator (SplitMix64) so the tests need no RNG crate.
