@@ -133,6 +133,28 @@ fn a_store_sled_cannot_read_is_salvaged_by_verify_and_export() {
     }
     std::fs::write(&db, &bytes).unwrap();
     let before = std::fs::read(&db).unwrap();
+    // Plain verify and export first: they must not let sled's recovery rewrite the
+    // damaged file (it would zero what salvage can still read).
+    let out = engram(&data, &["verify", "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(
+        report["hint"].as_str().unwrap_or("").contains("--salvage"),
+        "{report}"
+    );
+    let _ = engram(
+        &data,
+        &[
+            "export",
+            "--out",
+            dir.path().join("x.jsonl").to_str().unwrap(),
+        ],
+    );
+    assert_eq!(
+        std::fs::read(&db).unwrap(),
+        before,
+        "verify or export wrote to the store"
+    );
     let out = engram(&data, &["verify", "--salvage", "--json"]);
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let readable = report["readable_records"].as_u64().unwrap();

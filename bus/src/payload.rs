@@ -340,3 +340,47 @@ mod tests {
         assert_eq!(h2.name(), None);
     }
 }
+
+#[cfg(test)]
+mod forged {
+    use super::*;
+
+    #[test]
+    fn a_forged_result_is_a_failed_trial_naming_the_problem() {
+        // Regression: a forged TrialResult with successes > attempts stopped the life.
+        let ok = |score, attempts, successes| TrialResult {
+            status: TrialResult::OK,
+            score,
+            attempts,
+            successes,
+            ..TrialResult::default()
+        };
+        let why = |e: Evaluation| match e {
+            Evaluation::Failed(w) => w,
+            other => panic!("{other:?}"),
+        };
+        assert!(why(ok(100.0, 6, 7).evaluation()).contains("7 successes out of 6"));
+        assert!(why(ok(f64::NAN, 6, 3).evaluation()).contains("non-finite"));
+        let unknown = TrialResult {
+            status: 9,
+            ..ok(1.0, 1, 1)
+        };
+        assert!(why(unknown.evaluation()).contains("unknown status 9"));
+        assert_eq!(ok(50.0, 6, 3).evaluation().value(), Some(50.0));
+        // The answer carries the evaluation back unchanged.
+        let request = TrialRequest {
+            request: 7,
+            run: 2,
+            iteration: 5,
+            ..TrialRequest::default()
+        };
+        let e = Evaluation::Score {
+            score: 40.0,
+            attempts: 15,
+            successes: 6,
+        };
+        let a = TrialResult::answer(&request, &e, 10, 5);
+        assert_eq!((a.request, a.run, a.iteration), (7, 2, 5));
+        assert_eq!(a.evaluation(), e);
+    }
+}

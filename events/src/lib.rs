@@ -48,6 +48,6 @@ pub use event::{
 };
 pub use space::{Budget, ParamSpace, ParamSpec, SpaceDigest};
 pub use validate::{
-    ValidationError, CLOUD_POINTS_MAX, EMBEDDING_DIM_MAX, NAME_BYTES_MAX, PARAMS_MAX, RUN_ID_MAX,
-    SCORE_ABS_MAX,
+    ValidationError, BOUND_ABS_MAX, CLOUD_POINTS_MAX, EMBEDDING_DIM_MAX, NAME_BYTES_MAX,
+    PARAMS_MAX, RUN_ID_MAX, SCORE_ABS_MAX,
 };

@@ -20,6 +20,9 @@ pub const RUN_ID_MAX: u64 = u64::MAX >> 1;
 /// box is not reporting a grasp rate or a cost but garbage, and the surrogate's
 /// arithmetic (squares, sums) would leave the finite range.
 pub const SCORE_ABS_MAX: f64 = 1e12;
+/// Largest magnitude of a parameter's bound: the range `high − low` and every physical
+/// value stay finite.
+pub const BOUND_ABS_MAX: f64 = 1e15;
 /// Longest failure reason or abort message, bytes.
 const MESSAGE_BYTES_MAX: usize = 4096;
 
@@ -33,6 +36,16 @@ pub enum ValidationError {
         field: &'static str,
         /// Its length in bytes.
         len: usize,
+    },
+    /// A number is beyond the magnitude its field allows.
+    #[error("{field}: {value:e} is beyond ±{max:e}")]
+    OutOfBounds {
+        /// The field.
+        field: &'static str,
+        /// The value.
+        value: f64,
+        /// The largest magnitude allowed.
+        max: f64,
     },
     /// A name holds a control character (an escape sequence, a newline).
     #[error("{field}: a name may not hold control characters")]
@@ -112,6 +125,15 @@ fn name(field: &'static str, s: &str) -> Result {
     Ok(())
 }
 
+/// Finite and at most `max` in magnitude.
+fn bounded(field: &'static str, value: f64, max: f64) -> Result {
+    finite(field, value)?;
+    if value.abs() > max {
+        return Err(ValidationError::OutOfBounds { field, value, max });
+    }
+    Ok(())
+}
+
 fn finite(field: &'static str, value: f64) -> Result {
     if !value.is_finite() {
         return Err(ValidationError::NotFinite { field, value });
@@ -173,8 +195,8 @@ impl ParamSpace {
         limit("space.params", self.params.len(), PARAMS_MAX)?;
         for (i, p) in self.params.iter().enumerate() {
             name("space.params.name", &p.name)?;
-            finite("space.params.low", p.low)?;
-            finite("space.params.high", p.high)?;
+            bounded("space.params.low", p.low, BOUND_ABS_MAX)?;
+            bounded("space.params.high", p.high, BOUND_ABS_MAX)?;
             if p.low >= p.high {
                 return Err(ValidationError::EmptyRange {
                     name: p.name.clone(),
@@ -232,7 +254,7 @@ impl RunStarted {
                 &t.unit_params,
                 Some(self.space.dim()),
             )?;
-            finite("transferred.final_mean", t.final_mean)?;
+            bounded("transferred.final_mean", t.final_mean, SCORE_ABS_MAX)?;
         }
         Ok(())
     }
@@ -243,7 +265,7 @@ impl TrialEvaluated {
         unit_vector("unit_params", &self.unit_params, None)?;
         finite_vector("params", &self.params, self.unit_params.len())?;
         match (&self.score, &self.failure) {
-            (Some(score), None) => finite("score", *score)?,
+            (Some(score), None) => bounded("score", *score, SCORE_ABS_MAX)?,
             (None, Some(reason)) => message("failure", reason)?,
             _ => {
                 return Err(ValidationError::Inconsistent(
@@ -268,11 +290,11 @@ impl RunFinished {
             self.best_unit_params.len(),
         )?;
         if let Some(p) = self.predicted {
-            finite("predicted", p)?;
+            bounded("predicted", p, SCORE_ABS_MAX)?;
         }
         self.final_scores
             .iter()
-            .try_for_each(|&s| finite("final_scores", s))?;
+            .try_for_each(|&s| bounded("final_scores", s, SCORE_ABS_MAX))?;
         if let crate::Termination::Aborted { reason } = &self.termination {
             message("termination.reason", reason)?;
         }

@@ -37,7 +37,7 @@ pub enum MeshError {
         path: String,
     },
     /// The part would not fit the cell, or is too small for its gripper to see.
-    #[error("{path}: the part is {extent_m:.3e} m across (after scaling); the cell holds parts of {PART_EXTENT_MIN_M} to {PART_EXTENT_MAX_M} m — check --scale")]
+    #[error("{path}: the part is {extent_m:.3e} m across or from the origin (after scaling); the cell holds parts of {PART_EXTENT_MIN_M} to {PART_EXTENT_MAX_M} m within {COORD_ABS_MAX_M} m of the origin — check --scale")]
     Size {
         /// The file.
         path: String,
@@ -50,6 +50,9 @@ pub enum MeshError {
 pub const FILE_BYTES_MAX: u64 = 256 << 20;
 /// Largest part extent the cell holds, m: its bin is 0.24 × 0.18 m.
 pub const PART_EXTENT_MAX_M: f64 = 0.15;
+/// Largest coordinate magnitude of a mesh after scaling, m (parts are centred after
+/// loading, but f32 must still resolve them where the file puts them).
+pub const COORD_ABS_MAX_M: f64 = 10.0;
 /// Smallest part extent, m: below it the camera (1 mm pixels) sees nothing.
 pub const PART_EXTENT_MIN_M: f64 = 0.002;
 
@@ -202,6 +205,19 @@ impl TriMesh {
             *v = v.map(|c| c * scale);
         }
         let mesh = mesh.check(&name)?;
+        // Far from the origin, f32 cannot tell a part's vertices apart any more.
+        let far = mesh
+            .vertices
+            .iter()
+            .flatten()
+            .map(|c| f64::from(c.abs()))
+            .fold(0.0, f64::max);
+        if far > COORD_ABS_MAX_M {
+            return Err(MeshError::Size {
+                path: name,
+                extent_m: far,
+            });
+        }
         let extent_m = mesh.extent_m();
         if !(PART_EXTENT_MIN_M..=PART_EXTENT_MAX_M).contains(&extent_m) {
             return Err(MeshError::Size {

@@ -224,3 +224,50 @@ fn near_identical_parts_respond_alike_and_unlike_parts_differ() {
         "peg {peg:?} xl {xl:?} plate {plate:?}"
     );
 }
+
+#[test]
+fn parts_the_cell_cannot_hold_are_refused_by_name() {
+    // Regression: an OBJ with coordinates near f32::MAX, or a tetrahedron at
+    // `--scale 1e19`, panicked inside parry; a binary STL whose header starts with
+    // "solid" was read as ASCII.
+    let dir = tempfile::tempdir().unwrap();
+    let tet = "v 0 0 0\nv 0.02 0 0\nv 0 0.02 0\nv 0 0 0.02\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+    let path = dir.path().join("tet.obj");
+    std::fs::write(&path, tet).unwrap();
+    assert!(TriMesh::load(&path, 1.0).is_ok());
+    for scale in [1e19, 1e-6] {
+        let err = TriMesh::load(&path, scale).unwrap_err();
+        assert!(matches!(err, MeshError::Size { .. }), "{err}");
+        assert!(err.to_string().contains("--scale"), "{err}");
+    }
+    let huge = dir.path().join("huge.obj");
+    std::fs::write(&huge, tet.replace("0.02", "3.4e38")).unwrap();
+    assert!(matches!(
+        TriMesh::load(&huge, 1.0),
+        Err(MeshError::Size { .. })
+    ));
+    // A small cube far from the origin: f32 would flatten it, parry would panic.
+    let far = dir.path().join("far.obj");
+    std::fs::write(
+        &far,
+        tet.replace("v 0 ", "v 2e38 ").replace("v 0.02 ", "v 2e38 "),
+    )
+    .unwrap();
+    assert!(matches!(
+        TriMesh::load(&far, 1.0),
+        Err(MeshError::Size { .. })
+    ));
+    // A binary STL with a "solid" header: 80-byte header, count, one 50-byte triangle.
+    let mut stl = b"solid but binary, and it says facet in its header".to_vec();
+    stl.resize(80, b' ');
+    stl.extend_from_slice(&1u32.to_le_bytes());
+    for v in [[0.0f32; 3], [0.0; 3], [0.02, 0.0, 0.0], [0.0, 0.02, 0.0]] {
+        for c in v {
+            stl.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    stl.extend_from_slice(&[0, 0]);
+    let mesh = parse_stl(&stl, "b.stl").unwrap();
+    assert_eq!(mesh.triangles.len(), 1);
+    assert!((mesh.area() - 0.0002).abs() < 1e-9);
+}

@@ -42,6 +42,12 @@ pub enum CloudError {
     /// A coordinate is NaN or infinite.
     #[error("point {index} has a non-finite coordinate")]
     NotFinite {
+        /// Its index.
+        index: usize,
+    },
+    /// A coordinate lies beyond [`COORD_ABS_MAX_M`] (f32 no longer resolves the shape).
+    #[error("point {index} lies more than {COORD_ABS_MAX_M} units from the origin")]
+    TooFar {
         /// The point.
         index: usize,
     },
@@ -57,6 +63,12 @@ pub fn validate(points: &[[f32; 3]]) -> Result<(), CloudError> {
     }
     if let Some(index) = points.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
         return Err(CloudError::NotFinite { index });
+    }
+    if let Some(index) = points
+        .iter()
+        .position(|p| p.iter().any(|c| f64::from(c.abs()) > COORD_ABS_MAX_M))
+    {
+        return Err(CloudError::TooFar { index });
     }
     let first = points[0];
     if points.iter().all(|p| p == &first) {
@@ -125,6 +137,10 @@ fn malformed(path: &str, what: impl Into<String>) -> CloudError {
         what: what.into(),
     }
 }
+
+/// Largest coordinate magnitude of a cloud, in its file's units (clouds are normalised,
+/// so metres and millimetres both work): far beyond, f32 cannot tell its points apart.
+pub const COORD_ABS_MAX_M: f64 = 1e6;
 
 /// Largest cloud file read, bytes (a path to `/dev/zero` must not fill the memory).
 pub const FILE_BYTES_MAX: u64 = 256 << 20;

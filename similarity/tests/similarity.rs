@@ -223,6 +223,12 @@ fn clouds_are_read_and_bad_ones_named() {
         cloud::validate(&[[1.0; 3]; 20]),
         Err(CloudError::Degenerate)
     ));
+    let mut far = pts.clone();
+    far[3][0] = 3e38;
+    assert!(matches!(
+        cloud::validate(&far),
+        Err(CloudError::TooFar { index: 3 })
+    ));
     // Millions of points are subsampled to the model's size.
     let big: Vec<[f32; 3]> = (0..2_000_000)
         .map(|i| [(i % 1000) as f32, (i / 1000) as f32, 0.0])

@@ -15,7 +15,7 @@ use std::time::Duration;
 use engram_bo::run::Ending;
 use engram_events::*;
 use engram_life::system::LocalEvaluator;
-use engram_life::{Actors, SystemConfig};
+use engram_life::{Actors, Arm, RunPlan, SystemConfig};
 use engram_optimizer_actor::OptimizerSettings;
 use engram_robot_actor::{Backend, Grasp};
 
@@ -145,6 +145,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
             },
         })
     })?;
+    let plan = RunPlan::paper(space(), BUDGET, seed);
     let result = system.block_on(async {
         for (object, points) in objects.iter().zip(clouds) {
             actors
@@ -155,26 +156,12 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
                     cloud: points,
                 })])
                 .await?;
-            for _ in 0..runs {
+            for k in 0..runs {
                 let run = actors
                     .read(|s| s.with_memories(|m| m.episodic().next_run_id()))
                     .await?;
-                let run_seed = rng.next_u64();
-                let started = RunStarted {
-                    run,
-                    object: object.to_string(),
-                    space: space(),
-                    budget: BUDGET,
-                    seed: run_seed,
-                    beta: 0.7,
-                    infill: InfillKind::Eqi,
-                    kernel: KernelKind::Matern32,
-                    direction: Direction::Maximize,
-                    parallel: 1,
-                    transferred: vec![],
-                    arm: String::new(),
-                    heap_seed: RunStarted::default_heap_seed(run_seed),
-                };
+                // The paper's settings (β 0.7, Matérn 3/2), seeds per object and run.
+                let started = plan.started(run, object, k, &Arm::plain(0), Vec::new());
                 actors
                     .append(vec![Event::RunStarted(started.clone())])
                     .await?;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use engram_store::{jsonl, salvage, Store};
+use engram_store::{jsonl, salvage, snapshot};
 use serde_json::json;
 
 use crate::table::Table;
@@ -104,10 +104,25 @@ pub fn verify(data: &Path, args: VerifyArgs) -> anyhow::Result<ExitCode> {
     if args.salvage {
         return verify_salvage(data, args.json);
     }
-    let store = Store::builder(data)
-        .catch_up(false)
-        .open()
-        .with_context(|| format!("opening the event log in {}", data.display()))?;
+    // A copy: sled's recovery rewrites a damaged file on open; verify never writes.
+    let scratch = tempfile::tempdir().context("making a scratch folder")?;
+    let store = match snapshot::open_copy(data, scratch.path()) {
+        Ok(store) => store,
+        Err(e @ engram_store::StoreError::Locked { .. }) => return Err(e.into()),
+        Err(e) => {
+            let hint = "the database cannot be opened; `engram verify --salvage` reads what it still holds";
+            if args.json {
+                println!(
+                    "{}",
+                    json!({"ok": false, "good_records": null, "first_bad_seq": null,
+                           "problem": e.to_string(), "hint": hint})
+                );
+            } else {
+                println!("log is damaged: {e}\n{hint}");
+            }
+            return Ok(ExitCode::FAILURE);
+        }
+    };
     let report = store.verify()?;
     if args.json {
         println!(
@@ -152,7 +167,14 @@ pub fn export(data: &Path, args: ExportArgs) -> anyhow::Result<ExitCode> {
             }
             Ok((n, found.missing()))
         } else {
-            let store = super::open(data)?;
+            // A copy, as for verify: export never writes the store.
+            let scratch = tempfile::tempdir().context("making a scratch folder")?;
+            let store = snapshot::open_copy(data, scratch.path()).with_context(|| {
+                format!(
+                    "opening the event log in {} (if it is damaged, try `engram export --salvage`)",
+                    data.display()
+                )
+            })?;
             Ok((jsonl::export(&store, range.clone(), w)?, Vec::new()))
         }
     })?;

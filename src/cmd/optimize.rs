@@ -134,8 +134,10 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     let argv = split_command(&args.evaluator)?;
     anyhow::ensure!(args.parallel >= 1, "--parallel must be at least 1");
     anyhow::ensure!(
-        args.trial_timeout.is_finite() && args.trial_timeout > 0.0 && args.trial_timeout <= 1e7,
-        "--trial-timeout must be a positive number of seconds, at most 10 000 000"
+        args.trial_timeout.is_finite()
+            && args.trial_timeout > 0.0
+            && args.trial_timeout <= engram_optimizer_actor::TRIAL_TIMEOUT_MAX.as_secs_f64(),
+        "--trial-timeout must be a positive number of seconds, at most 2 592 000 (30 days)"
     );
     let (started, trials) = match args.resume {
         Some(run) => engram_life::load_run(&store, run, None)?,

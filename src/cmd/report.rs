@@ -47,10 +47,15 @@ fn curves(title: &str, groups: &[(String, Vec<&RunRecord>)]) -> Figure {
 
 /// An object name made safe as part of a file name: letters, digits, `-`, `_` and `.`
 /// stay, everything else (a `/`, a control character) becomes `_`, and a leading `.`
-/// too, so no name can leave the output folder or hide there (`..`, `cell-1/peg`).
+/// too, so no name can leave the output folder or hide there (`..`, `cell-1/peg`). A
+/// name that had to change, is long, or could be taken for a figure of the whole log
+/// (`all`) gets its digest appended, so two objects never share a file; stems stay
+/// far below the file system's 255 bytes.
 pub fn file_stem(name: &str) -> String {
+    const STEM_CHARS_MAX: usize = 64;
     let mut stem: String = name
         .chars()
+        .take(STEM_CHARS_MAX)
         .map(|c| {
             if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
                 c
@@ -62,8 +67,11 @@ pub fn file_stem(name: &str) -> String {
     if stem.starts_with('.') {
         stem.replace_range(..1, "_");
     }
-    if stem.is_empty() {
-        stem.push('_');
+    if stem != name || name == "all" {
+        let digest = name.bytes().fold(0x811c_9dc5u32, |h, b| {
+            (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
+        });
+        stem.push_str(&format!("-{digest:08x}"));
     }
     stem
 }
@@ -200,12 +208,15 @@ mod tests {
     #[test]
     fn object_names_never_escape_the_report_folder() {
         assert_eq!(file_stem("peg"), "peg");
-        assert_eq!(file_stem("cell-1/peg"), "cell-1_peg");
-        assert_eq!(file_stem("../../etc/passwd"), "_._.._etc_passwd");
-        assert_eq!(file_stem(".."), "_.");
-        assert_eq!(file_stem("a\u{1b}[2Jb"), "a__2Jb");
+        assert!(file_stem("cell-1/peg").starts_with("cell-1_peg-"));
+        assert!(file_stem("../../etc/passwd").starts_with("_._.._etc_passwd-"));
+        assert!(file_stem("a\u{1b}[2Jb").starts_with("a__2Jb-"));
         for stem in ["/", "..", "a/../b", "\u{0}"].map(file_stem) {
             assert!(!stem.contains('/') && !stem.starts_with('.'), "{stem}");
         }
+        // Names that would share a file do not.
+        assert_ne!(file_stem("a/b"), file_stem("a_b"));
+        assert_ne!(file_stem("all"), "all");
+        assert!(file_stem(&"x".repeat(256)).len() < 100);
     }
 }

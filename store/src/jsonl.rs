@@ -141,6 +141,7 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
         (runs, objects)
     })?;
     let mut events = Vec::new();
+    let mut started_here = std::collections::BTreeSet::new();
     let mut previous: Option<u64> = None;
     for (i, line) in input.lines().enumerate() {
         let line_no = i as u64 + 1;
@@ -166,6 +167,14 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
             if runs.contains(&run) {
                 return Err(bad(format!(
                     "run {run} is already in this log (is this export imported already?); nothing was imported"
+                )));
+            }
+        }
+        if let Event::RunStarted(e) = &event {
+            if !started_here.insert(e.run) {
+                return Err(bad(format!(
+                    "run {} starts twice in this file; nothing was imported",
+                    e.run
                 )));
             }
         }

@@ -44,6 +44,7 @@ mod log;
 mod memory;
 mod projection;
 pub mod salvage;
+pub mod snapshot;
 mod verify;
 
 pub use engram_events::{Event, Record};

@@ -116,15 +116,7 @@ pub fn salvage(data_dir: &Path) -> Result<Salvage, StoreError> {
     }
     let db_dir = data_dir.join("store");
     let mut paths = Vec::new();
-    let entries = std::fs::read_dir(&db_dir).map_err(|source| StoreError::Io {
-        context: format!("listing {}", db_dir.display()),
-        source,
-    })?;
-    for entry in entries.flatten() {
-        if entry.file_type().is_ok_and(|t| t.is_file()) {
-            paths.push(entry.path());
-        }
-    }
+    files_under(&db_dir, &mut paths)?;
     paths.sort();
     for path in paths {
         let bytes = read_capped(&path)?;
@@ -141,6 +133,22 @@ pub fn salvage(data_dir: &Path) -> Result<Salvage, StoreError> {
         scan(&bytes, bound, &mut found.records);
     }
     Ok(found)
+}
+
+/// Every file below `dir` (sled keeps large values apart, in `blobs/`).
+fn files_under(dir: &Path, out: &mut Vec<std::path::PathBuf>) -> Result<(), StoreError> {
+    let entries = std::fs::read_dir(dir).map_err(|source| StoreError::Io {
+        context: format!("listing {}", dir.display()),
+        source,
+    })?;
+    for entry in entries.flatten() {
+        match entry.file_type() {
+            Ok(t) if t.is_dir() => files_under(&entry.path(), out)?,
+            Ok(t) if t.is_file() => out.push(entry.path()),
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 fn read_capped(path: &Path) -> Result<Vec<u8>, StoreError> {

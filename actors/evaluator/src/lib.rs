@@ -46,36 +46,63 @@ pub const ATTEMPTS_MAX: u32 = 1000;
 #[rtype(result = "()")]
 pub struct Trial(pub TrialRequest);
 
+/// Why a trial request from the bus was refused (answered as a failed trial).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestRefused {
+    /// The object's name is unusable.
+    #[error("the request's object name is empty or not UTF-8")]
+    BadObject,
+    /// The request is in another space.
+    #[error("the request has {got} parameters; this evaluator's space has {expected}")]
+    WrongDimension {
+        /// Parameters in the request.
+        got: usize,
+        /// Parameters of this evaluator's space.
+        expected: usize,
+    },
+    /// A parameter is outside the unit cube.
+    #[error("parameter {index} ({name}) is {value}, outside [0, 1]")]
+    OutOfRange {
+        /// Its position.
+        index: usize,
+        /// Its name.
+        name: String,
+        /// Its value.
+        value: f64,
+    },
+    /// The attempt count is 0 or beyond [`ATTEMPTS_MAX`].
+    #[error("the request asks for {0} attempts (1..={ATTEMPTS_MAX})")]
+    Attempts(u32),
+}
+
 /// Checks a request from shared memory; on success, the grasp job it asks for.
-pub fn to_grasp(r: &TrialRequest, space: &ParamSpace) -> Result<Grasp, String> {
+pub fn to_grasp(r: &TrialRequest, space: &ParamSpace) -> Result<Grasp, RequestRefused> {
     let object = r
         .object
         .get()
         .filter(|s| !s.is_empty())
-        .ok_or("the request's object name is empty or not UTF-8")?;
+        .ok_or(RequestRefused::BadObject)?;
     let dim = r.dim as usize;
     if dim != space.params.len() || dim > MAX_PARAMS {
-        return Err(format!(
-            "the request has {dim} parameters; this evaluator's space has {}",
-            space.params.len()
-        ));
+        return Err(RequestRefused::WrongDimension {
+            got: dim,
+            expected: space.params.len(),
+        });
     }
     let unit = &r.unit_params[..dim];
-    if let Some((i, u)) = unit
+    if let Some((index, value)) = unit
         .iter()
         .enumerate()
         .find(|(_, u)| !(u.is_finite() && (0.0..=1.0).contains(*u)))
     {
-        return Err(format!(
-            "parameter {} ({}) is {u}, outside [0, 1]",
-            i, space.params[i].name
-        ));
+        return Err(RequestRefused::OutOfRange {
+            index,
+            name: space.params[index].name.clone(),
+            value: *value,
+        });
     }
     if r.attempts == 0 || r.attempts > ATTEMPTS_MAX {
-        return Err(format!(
-            "the request asks for {} attempts (1..={ATTEMPTS_MAX})",
-            r.attempts
-        ));
+        return Err(RequestRefused::Attempts(r.attempts));
     }
     Ok(Grasp {
         object: object.to_string(),
@@ -106,7 +133,7 @@ impl Handler<Trial> for EvaluatorActor {
             Ok(g) => g,
             Err(why) => {
                 tracing::warn!(parent: &span, "refused request: {why}");
-                self.publish(failed(&r, &why, t.elapsed().as_micros() as u64));
+                self.publish(failed(&r, &why.to_string(), micros(t.elapsed())));
                 return Box::pin(actix::fut::ready(()));
             }
         };
@@ -171,4 +198,64 @@ pub fn start(
         Topic::TrialRequest.service()
     );
     Ok(addr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(attempts: u32) -> TrialRequest {
+        TrialRequest {
+            dim: 2,
+            attempts,
+            object: engram_bus::Text::new("peg"),
+            ..TrialRequest::default()
+        }
+    }
+
+    fn space() -> ParamSpace {
+        let p = |name: &str| engram_events::ParamSpec {
+            name: name.into(),
+            low: 0.0,
+            high: 1.0,
+            unit: String::new(),
+        };
+        ParamSpace {
+            params: vec![p("a"), p("b")],
+        }
+    }
+
+    #[test]
+    fn a_huge_attempt_count_from_the_bus_is_refused_before_any_allocation() {
+        // Regression: a TrialRequest with attempts near u32::MAX allocated them up
+        // front and aborted `engram life` and `engram actor evaluator`.
+        assert_eq!(
+            to_grasp(&request(u32::MAX), &space()).err(),
+            Some(RequestRefused::Attempts(u32::MAX))
+        );
+        assert_eq!(
+            to_grasp(&request(0), &space()).err(),
+            Some(RequestRefused::Attempts(0))
+        );
+        assert!(to_grasp(&request(15), &space()).is_ok());
+    }
+
+    #[test]
+    fn requests_out_of_the_space_are_named() {
+        let mut r = request(15);
+        r.dim = 3;
+        assert!(matches!(
+            to_grasp(&r, &space()),
+            Err(RequestRefused::WrongDimension {
+                got: 3,
+                expected: 2
+            })
+        ));
+        let mut r = request(15);
+        r.unit_params[1] = 1.5;
+        assert!(matches!(
+            to_grasp(&r, &space()),
+            Err(RequestRefused::OutOfRange { index: 1, .. })
+        ));
+    }
 }

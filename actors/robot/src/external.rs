@@ -191,6 +191,15 @@ impl BlackBox {
     }
 
     fn exchange(&mut self, trial: u32, params: &[f64]) -> Evaluation {
+        // A child that finished by itself after its last answer is replaced quietly
+        // (one that answers a trial and exits must not fail every other trial).
+        if let Some(running) = self.child.as_mut() {
+            if matches!(running.child.try_wait(), Ok(Some(_))) {
+                if let Some(done) = self.child.take() {
+                    done.kill();
+                }
+            }
+        }
         if self.child.is_none() {
             match self.start() {
                 Ok(c) => self.child = Some(c),

@@ -79,3 +79,16 @@ fn at_the_end_the_black_box_is_told_and_may_finish_by_itself() {
         "the evaluator was killed before it could park"
     );
 }
+
+#[test]
+fn a_black_box_that_answers_once_and_exits_serves_every_trial() {
+    let mut bb = sh(r#"read l; echo '{"score": 3}'"#, Duration::from_secs(10));
+    for trial in 0..4 {
+        std::thread::sleep(Duration::from_millis(100));
+        assert_eq!(
+            score(&bb.evaluate(trial, &[0.5])),
+            Some(3.0),
+            "trial {trial}"
+        );
+    }
+}

@@ -199,6 +199,16 @@ pub fn run(dir: &Path, seed: u64, rounds: u32, child: impl Fn() -> Command) -> S
         let at = (rng.next_u64() % bytes.len() as u64) as usize;
         bytes[at] ^= 1 << (rng.next_u64() % 8);
         std::fs::write(&db, &bytes).unwrap();
+        // Salvage first: opening lets sled's recovery rewrite the damaged file.
+        let found = engram_store::salvage::salvage(&copy).unwrap();
+        for (seq, record) in &found.records {
+            assert_eq!(
+                record.event,
+                event_at(*seq),
+                "{here}: salvage misread {seq}"
+            );
+        }
+        let whole = (0..=acked).all(|s| found.records.contains_key(&s));
         let detected = match Store::open(&copy) {
             Err(_) => true,
             Ok(store) => match store.verify() {
@@ -214,15 +224,7 @@ pub fn run(dir: &Path, seed: u64, rounds: u32, child: impl Fn() -> Command) -> S
         };
         if detected {
             stats.damage_detected += 1;
-            let found = engram_store::salvage::salvage(&copy).unwrap();
-            for (seq, record) in &found.records {
-                assert_eq!(
-                    record.event,
-                    event_at(*seq),
-                    "{here}: salvage misread {seq}"
-                );
-            }
-            if (0..=acked).all(|s| found.records.contains_key(&s)) {
+            if whole {
                 stats.salvaged_whole += 1;
             }
         } else {
