@@ -1,13 +1,14 @@
 //! Progress on stderr (hidden when stderr is not a terminal) and the Ctrl-C flag.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use engram_bo::run::Status;
-use engram_events::RunStarted;
+use engram_events::{RunId, RunStarted};
 use engram_life::life::Observer;
 use engram_life::LifeEvent;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// The process-wide stop flag, raised by Ctrl-C or SIGTERM (the handler can only be
 /// installed once; `ctrlc`'s `termination` feature makes it catch SIGTERM too).
@@ -44,31 +45,38 @@ pub fn show(bar: &ProgressBar, status: &Status) {
     bar.set_message(status.to_string());
 }
 
-/// An observer of a life of `total_runs` runs: one bar for the life, one for the
-/// current run, a line per finished run. Returns the observer and the life's bar.
+/// An observer of a life of `total_runs` runs: one bar for the life, one per run being
+/// driven (several when runs go at once), a line per finished run. Returns the observer
+/// and the life's bar.
 pub fn life_observer(total_runs: u64) -> (Observer, ProgressBar) {
-    let overall = ProgressBar::with_draw_target(Some(total_runs), ProgressDrawTarget::stderr());
+    let multi = MultiProgress::with_draw_target(ProgressDrawTarget::stderr());
+    let overall = multi.add(ProgressBar::new(total_runs));
     overall.set_style(
         ProgressStyle::with_template("life [{bar:30}] {pos}/{len} runs ({elapsed})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let current: Mutex<Option<ProgressBar>> = Mutex::new(None);
+    let bars: Mutex<BTreeMap<RunId, ProgressBar>> = Mutex::new(BTreeMap::new());
     let life = overall.clone();
     let observer: Observer = Arc::new(move |event| {
-        let mut current = current.lock().unwrap_or_else(|p| p.into_inner());
+        let mut bars = bars.lock().unwrap_or_else(|p| p.into_inner());
         match event {
             LifeEvent::Skipped => life.inc(1),
-            LifeEvent::RunBegins { started, told } => *current = Some(run_bar(&started, told)),
-            LifeEvent::Trial(status) => {
-                if let Some(bar) = current.as_ref() {
+            LifeEvent::RunBegins { started, told } => {
+                let bar = multi.add(run_bar(&started, told));
+                bars.insert(started.run, bar);
+            }
+            LifeEvent::Trial { run, status } => {
+                if let Some(bar) = bars.get(&run) {
                     show(bar, &status);
                 }
             }
             LifeEvent::RunEnds(row) => {
-                if let Some(bar) = current.take() {
+                if let Some(bar) = bars.remove(&row.run) {
                     bar.finish_and_clear();
+                    multi.remove(&bar);
                 }
-                life.suspend(|| eprintln!("{}", crate::cmd::life::describe_end(&row)));
+                let line = crate::cmd::life::describe_end(&row);
+                multi.suspend(|| eprintln!("{line}"));
                 life.inc(1);
             }
         }

@@ -187,3 +187,68 @@ fn an_absurd_trial_timeout_is_refused_before_anything_is_recorded() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--trial-timeout"));
     assert!(episodic(dir.path()).is_empty());
 }
+
+/// The log's trials as (run, iteration, unit params, score), and its run starts, without
+/// wall-clock fields: what must not depend on how many runs went at once.
+fn content(data: &Path) -> (Vec<serde_json::Value>, Vec<serde_json::Value>, Vec<u64>) {
+    let mut trials = Vec::new();
+    let mut starts = Vec::new();
+    let mut order = Vec::new();
+    for line in ok(data, &["replay", "--json"]).lines() {
+        let e: serde_json::Value = serde_json::from_str(line).unwrap();
+        let p = &e["payload"];
+        match e["type"].as_str() {
+            Some("trial_evaluated") => {
+                order.push(p["run"].as_u64().unwrap());
+                trials.push(serde_json::json!([
+                    p["run"],
+                    p["iteration"],
+                    p["unit_params"],
+                    p["score"]
+                ]));
+            }
+            Some("run_started") => starts.push(p.clone()),
+            _ => {}
+        }
+    }
+    trials.sort_by_key(|t| (t[0].as_u64(), t[1].as_u64()));
+    (trials, starts, order)
+}
+
+#[test]
+fn runs_driven_at_once_are_each_exactly_as_when_driven_alone() {
+    let args = |jobs: &'static str| {
+        vec![
+            "life",
+            "--parts",
+            "peg,hex-nut",
+            "--runs",
+            "2",
+            "--budget",
+            "4,2,2",
+            "--attempts",
+            "2",
+            "--jobs",
+            jobs,
+            "--json",
+        ]
+    };
+    let alone = tempfile::tempdir().unwrap();
+    ok(alone.path(), &args("1"));
+    let together = tempfile::tempdir().unwrap();
+    ok(together.path(), &args("2"));
+    let (a_trials, a_starts, _) = content(alone.path());
+    let (b_trials, b_starts, b_order) = content(together.path());
+    assert_eq!(a_starts, b_starts, "same runs, seeds and transferred sets");
+    assert_eq!(a_trials.len(), 32);
+    assert_eq!(
+        a_trials, b_trials,
+        "same proposals and scores, trial by trial"
+    );
+    // ... and the two runs of a part really went at once: their trials interleave.
+    let switches = b_order.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(
+        switches > 4,
+        "runs were driven one after the other: {b_order:?}"
+    );
+}

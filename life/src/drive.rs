@@ -1,26 +1,25 @@
 //! The one function that drives a run, and reading an open run back from the log.
 
+use actix::Addr;
 use engram_events::{Event, RunId, RunStarted, SpaceDigest, TrialEvaluated};
-use engram_optimizer_actor::{Drive, Progress, RunReport};
+use engram_optimizer_actor::{Drive, OptimizerActor, Progress, RunReport};
 use engram_store::{Record, Store};
 
 use crate::error::LifeError;
-use crate::system::Actors;
 
 /// Drives the run of `started` (resumed after `trials`, its trials already in the log)
-/// to its end or to a clean stop, through the optimizer actor of `actors`: every
-/// command that runs BO goes through here, so a trial takes the same path whoever
-/// starts it.
+/// to its end or to a clean stop, through the optimizer actor `optimizer` (one of
+/// [`crate::Actors::optimizers`]): every command that runs BO goes through here, so a trial
+/// takes the same path whoever starts it.
 pub async fn drive(
-    actors: &Actors,
+    optimizer: &Addr<OptimizerActor>,
     started: RunStarted,
     trials: Vec<TrialEvaluated>,
     attempts: u32,
     span: tracing::Span,
     progress: Progress,
 ) -> Result<RunReport, LifeError> {
-    Ok(actors
-        .optimizer
+    Ok(optimizer
         .send(Drive {
             started,
             trials,

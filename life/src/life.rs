@@ -28,8 +28,13 @@ pub enum LifeEvent {
         /// Trials already told.
         told: u32,
     },
-    /// A trial of the current run was committed.
-    Trial(Status),
+    /// A trial of run `run` was committed.
+    Trial {
+        /// The run.
+        run: RunId,
+        /// Where it stands.
+        status: Status,
+    },
     /// A run finished.
     RunEnds(RunRow),
 }
@@ -60,6 +65,13 @@ impl RunRow {
         let n = self.final_scores.len().max(1) as f64;
         self.final_scores.iter().sum::<f64>() / n
     }
+}
+
+/// A run a step still needs: its first event, its trials so far, its transfer source.
+struct Job {
+    started: RunStarted,
+    trials: Vec<engram_events::TrialEvaluated>,
+    from: Option<(String, f32)>,
 }
 
 /// How a life ended.
@@ -123,91 +135,124 @@ pub async fn live(
                 what: format!("registering {name}"),
                 source,
             })?;
-        for k in 0..step.runs {
-            let (of, by_arm) = (step.clone(), config.by_arm);
-            let runs = actors
-                .read(move |s| Ok(runs_of_step(s, &of, space, by_arm)))
-                .await?;
-            let finished = runs.iter().filter(|(_, f)| *f).count() as u32;
-            if finished > k {
-                observer(LifeEvent::Skipped);
-                continue;
-            }
-            let t = Instant::now();
-            let (started, trials, from) = match runs.iter().find(|(_, f)| !*f) {
-                Some(&(id, _)) => {
-                    let (started, trials) = actors
-                        .read(move |s| Ok(load_run(s, id, Some(space))))
-                        .await??;
-                    let from = started
-                        .transferred
-                        .first()
-                        .map(|p| (p.from_object.clone(), f32::NAN));
-                    (started, trials, from)
-                }
-                None => {
-                    let source = if step.arm.transfer_count > 0 {
-                        transfer_source(actors, name, step.arm.transfer_count, space).await?
-                    } else {
-                        None
-                    };
-                    let run = actors
-                        .read(|s| s.with_memories(|m| m.episodic().next_run_id()))
-                        .await?;
-                    let (transferred, from) = match source {
-                        Some(s) => (s.points, Some((s.object, s.distance))),
-                        None => (Vec::new(), None),
-                    };
-                    let started = config.plan.started(run, name, k, &step.arm, transferred);
-                    // Refuse a bad configuration before anything is recorded.
-                    engram_bo::run::Run::resume(started.clone(), &[], Default::default())?;
-                    actors
-                        .append(vec![Event::RunStarted(started.clone())])
-                        .await?;
-                    (started, Vec::new(), from)
-                }
-            };
-            let run_span = tracing::info_span!(
-                parent: &life_span,
-                "run",
-                run = started.run,
-                part = name.as_str()
-            );
-            observer(LifeEvent::RunBegins {
-                started: started.clone(),
-                told: trials.len() as u32,
-            });
-            let obs = observer.clone();
-            let run_id = started.run;
-            let report = drive(
-                actors,
+        let (of, by_arm) = (step.clone(), config.by_arm);
+        let runs = actors
+            .read(move |s| Ok(runs_of_step(s, &of, space, by_arm)))
+            .await?;
+        let finished = runs.iter().filter(|(_, f)| *f).count() as u32;
+        for _ in 0..finished.min(step.runs) {
+            observer(LifeEvent::Skipped);
+        }
+        let need = step.runs.saturating_sub(finished) as usize;
+        // The runs this step still needs: the open ones resumed first, then new ones.
+        // Every run's configuration is fixed before any is driven (its transfer source
+        // is another part, finished in an earlier step), so driving them at once gives
+        // each the very trials it would have had alone.
+        let mut jobs: Vec<Job> = Vec::with_capacity(need);
+        for &(id, _) in runs.iter().filter(|(_, f)| !*f).take(need) {
+            let (started, trials) = actors
+                .read(move |s| Ok(load_run(s, id, Some(space))))
+                .await??;
+            let from = started
+                .transferred
+                .first()
+                .map(|p| (p.from_object.clone(), f32::NAN));
+            jobs.push(Job {
                 started,
                 trials,
-                config.attempts,
-                run_span,
-                Box::new(move |status| obs(LifeEvent::Trial(status.clone()))),
-            )
-            .await?;
-            let finished = match report.ending {
-                Ending::Finished(f) => f,
-                Ending::Stopped(stop) => {
-                    return Ok(LifeReport {
-                        rows,
-                        seconds: life_start.elapsed().as_secs_f64(),
-                        stopped: Some((run_id, name.clone(), stop)),
-                    })
-                }
-            };
-            let row = RunRow {
-                part: name.clone(),
-                run: run_id,
                 from,
-                final_scores: finished.final_scores,
-                seconds: t.elapsed().as_secs_f64(),
-                timing: report.timing,
+            });
+        }
+        let mut k = finished + jobs.len() as u32;
+        while jobs.len() < need {
+            let source = if step.arm.transfer_count > 0 {
+                transfer_source(actors, name, step.arm.transfer_count, space).await?
+            } else {
+                None
             };
-            observer(LifeEvent::RunEnds(row.clone()));
-            rows.push(row);
+            let run = actors
+                .read(|s| s.with_memories(|m| m.episodic().next_run_id()))
+                .await?;
+            let (transferred, from) = match source {
+                Some(s) => (s.points, Some((s.object, s.distance))),
+                None => (Vec::new(), None),
+            };
+            let started = config.plan.started(run, name, k, &step.arm, transferred);
+            // Refuse a bad configuration before anything is recorded.
+            engram_bo::run::Run::resume(started.clone(), &[], Default::default())?;
+            actors
+                .append(vec![Event::RunStarted(started.clone())])
+                .await?;
+            jobs.push(Job {
+                started,
+                trials: Vec::new(),
+                from,
+            });
+            k += 1;
+        }
+        let at_once = actors.optimizers.len().max(1);
+        while !jobs.is_empty() {
+            let batch: Vec<Job> = jobs.drain(..at_once.min(jobs.len())).collect();
+            let t = Instant::now();
+            let mut meta = Vec::with_capacity(batch.len());
+            let mut drives = Vec::with_capacity(batch.len());
+            for (i, job) in batch.into_iter().enumerate() {
+                let run = job.started.run;
+                let run_span = tracing::info_span!(
+                    parent: &life_span,
+                    "run",
+                    run,
+                    part = name.as_str()
+                );
+                observer(LifeEvent::RunBegins {
+                    started: job.started.clone(),
+                    told: job.trials.len() as u32,
+                });
+                let obs = observer.clone();
+                drives.push(drive(
+                    &actors.optimizers[i],
+                    job.started,
+                    job.trials,
+                    config.attempts,
+                    run_span,
+                    Box::new(move |status| {
+                        obs(LifeEvent::Trial {
+                            run,
+                            status: status.clone(),
+                        })
+                    }),
+                ));
+                meta.push((run, job.from));
+            }
+            let reports = futures_util::future::join_all(drives).await;
+            let mut stopped = None;
+            for ((run, from), report) in meta.into_iter().zip(reports) {
+                let report = report?;
+                match report.ending {
+                    Ending::Finished(f) => {
+                        let row = RunRow {
+                            part: name.clone(),
+                            run,
+                            from,
+                            final_scores: f.final_scores,
+                            seconds: t.elapsed().as_secs_f64(),
+                            timing: report.timing,
+                        };
+                        observer(LifeEvent::RunEnds(row.clone()));
+                        rows.push(row);
+                    }
+                    Ending::Stopped(stop) => {
+                        stopped.get_or_insert((run, name.clone(), stop));
+                    }
+                }
+            }
+            if stopped.is_some() {
+                return Ok(LifeReport {
+                    rows,
+                    seconds: life_start.elapsed().as_secs_f64(),
+                    stopped,
+                });
+            }
         }
     }
     Ok(LifeReport {

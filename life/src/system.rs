@@ -35,8 +35,11 @@ pub struct SystemConfig {
     pub similarity: Option<(Comparer, Listen)>,
     /// An evaluator in this process (`None`: one runs elsewhere on the bus).
     pub evaluator: Option<LocalEvaluator>,
-    /// The optimizer actor's settings.
+    /// The optimizer actors' settings.
     pub optimizer: OptimizerSettings,
+    /// Optimizer actors, each driving one run at a time (at least one): how many runs
+    /// a life drives at once.
+    pub optimizers: usize,
 }
 
 /// The actors of one process, each on its own thread, and how to stop them.
@@ -45,8 +48,8 @@ pub struct Actors {
     pub memory: Addr<MemoryActor>,
     /// Registers parts and names the nearest known one, when there is one.
     pub similarity: Option<Addr<SimilarityActor>>,
-    /// Drives runs over the bus.
-    pub optimizer: Addr<OptimizerActor>,
+    /// Drive runs over the bus, one run each at a time.
+    pub optimizers: Vec<Addr<OptimizerActor>>,
     /// The in-process evaluator, when there is one.
     pub evaluator: Option<Addr<EvaluatorActor>>,
     robots: Option<Robots>,
@@ -57,7 +60,9 @@ impl Actors {
     /// Starts the actors `config` asks for, each on an arbiter of its own. Must be
     /// called inside an actix system.
     pub fn start(config: SystemConfig) -> Result<Actors, LifeError> {
-        let arbiters: Vec<Arbiter> = (0..4).map(|_| Arbiter::new()).collect();
+        let n_optimizers = config.optimizers.max(1);
+        // memory, similarity, evaluator, then one per optimizer (proposals take ms).
+        let arbiters: Vec<Arbiter> = (0..3 + n_optimizers).map(|_| Arbiter::new()).collect();
         let memory = engram_memory_actor::start(config.store, true, &arbiters[0].handle());
         let similarity = match config.similarity {
             Some((comparer, listen)) => Some(
@@ -74,12 +79,19 @@ impl Actors {
             ),
             None => None,
         };
-        let optimizer =
-            engram_optimizer_actor::start(memory.clone(), config.optimizer, &arbiters[2].handle())
+        let optimizers = (0..n_optimizers)
+            .map(|i| {
+                engram_optimizer_actor::start(
+                    memory.clone(),
+                    config.optimizer.clone(),
+                    &arbiters[3 + i].handle(),
+                )
                 .map_err(|source| LifeError::Start {
                     actor: "optimizer",
                     source,
-                })?;
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         let (evaluator, robots) = match config.evaluator {
             Some(e) => {
                 let robots = engram_robot_actor::start(e.backend, e.robots);
@@ -87,7 +99,7 @@ impl Actors {
                     robots.addr.clone(),
                     e.space,
                     "engram-evaluator",
-                    &arbiters[3].handle(),
+                    &arbiters[2].handle(),
                 )
                 .map_err(|source| LifeError::Start {
                     actor: "evaluator",
@@ -100,11 +112,16 @@ impl Actors {
         Ok(Actors {
             memory,
             similarity,
-            optimizer,
+            optimizers,
             evaluator,
             robots,
             arbiters,
         })
+    }
+
+    /// The first optimizer actor (the one a single run uses).
+    pub fn optimizer(&self) -> &Addr<OptimizerActor> {
+        &self.optimizers[0]
     }
 
     /// Runs a read-only query on the store through the memory actor.
@@ -136,12 +153,12 @@ impl Actors {
         let Actors {
             memory,
             similarity,
-            optimizer,
+            optimizers,
             evaluator,
             robots,
             arbiters,
         } = self;
-        drop((memory, similarity, optimizer, evaluator));
+        drop((memory, similarity, optimizers, evaluator));
         for a in &arbiters {
             a.stop();
         }

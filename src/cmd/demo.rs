@@ -143,6 +143,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
                 limits: Default::default(),
                 stop: crate::progress::stop_flag(),
             },
+            optimizers: 1,
         })
     })?;
     let plan = RunPlan::paper(space(), BUDGET, seed);
@@ -167,7 +168,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
                     .await?;
                 let span = tracing::info_span!("run", run, object = *object);
                 let report = engram_life::drive(
-                    &actors,
+                    actors.optimizer(),
                     started,
                     Vec::new(),
                     ATTEMPTS,

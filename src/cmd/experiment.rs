@@ -41,6 +41,9 @@ pub struct Args {
     /// Where experiment 3 writes its table (markdown).
     #[arg(long, value_name = "DIR", default_value = "report")]
     out: PathBuf,
+    /// Runs driven at once (each exactly as it would be alone); default: the cores.
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
 }
 
 /// The experiments of the paper (and one beyond it).
@@ -151,7 +154,10 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         runs,
         seed,
         out,
+        jobs,
     } = args;
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    anyhow::ensure!((1..=64).contains(&jobs), "--jobs must be 1 to 64");
     let runs = runs.unwrap_or(if quick { 1 } else { 3 });
     let (budget, attempts) = if quick {
         (
@@ -180,6 +186,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         local_evaluator: true,
         listen_vision: false,
         trial_timeout: Duration::from_secs(600),
+        jobs,
     };
     life::live(store, setup)
 }

@@ -68,6 +68,9 @@ pub struct Args {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    /// Runs of one part driven at once (each exactly as it would be alone).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    jobs: usize,
 }
 
 /// Whether a new part starts from a similar part's parameters.
@@ -151,11 +154,14 @@ pub struct Setup {
     pub listen_vision: bool,
     /// How long to wait for an evaluator's answer.
     pub trial_timeout: Duration,
+    /// Runs driven at once.
+    pub jobs: usize,
 }
 
 /// `engram life`: builds the life asked for and lives it on the log in `data`.
 pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     let defaults = if args.quick { QUICK } else { FULL };
+    anyhow::ensure!((1..=64).contains(&args.jobs), "--jobs must be 1 to 64");
     let max = engram_optimizer_actor::TRIAL_TIMEOUT_MAX;
     anyhow::ensure!(
         !args.trial_timeout.is_zero() && args.trial_timeout <= max,
@@ -194,6 +200,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         local_evaluator: matches!(args.evaluator, EvaluatorArg::Local),
         listen_vision: args.vision,
         trial_timeout: args.trial_timeout,
+        jobs: args.jobs,
     };
     live(super::open(data)?, setup)
 }
@@ -216,7 +223,7 @@ pub fn live(store: Store, args: Setup) -> anyhow::Result<ExitCode> {
         similarity: Some((args.comparer, listen)),
         evaluator: args.local_evaluator.then(|| LocalEvaluator {
             backend: Backend::Sim(SimConfig::default()),
-            robots: args.config.plan.parallel as usize,
+            robots: args.jobs.max(1) * args.config.plan.parallel as usize,
             space: args.config.plan.space.clone(),
         }),
         optimizer: OptimizerSettings {
@@ -224,6 +231,7 @@ pub fn live(store: Store, args: Setup) -> anyhow::Result<ExitCode> {
             limits: Default::default(),
             stop: progress::stop_flag(),
         },
+        optimizers: args.jobs.max(1),
     };
     let actors = system.block_on(async { Actors::start(config) })?;
     let total: u64 = args.config.steps.iter().map(|s| u64::from(s.runs)).sum();

@@ -170,13 +170,14 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
             },
             stop: progress::stop_flag(),
         },
+        optimizers: 1,
     };
     let actors = system.block_on(async { Actors::start(config) })?;
     let bar = progress::run_bar(&started, trials.len() as u32);
     let shown = bar.clone();
     let span = tracing::info_span!("run", run = started.run, object = started.object.as_str());
     let report = system.block_on(engram_life::drive(
-        &actors,
+        actors.optimizer(),
         started.clone(),
         trials,
         1, // the external protocol has no attempts to ask for
