@@ -36,6 +36,10 @@ pub struct RunRecord {
     pub final_scores: Option<Vec<f64>>,
     /// Planned trials.
     pub budget: u32,
+    /// The experiment arm (empty: none).
+    pub arm: String,
+    /// The run's seed: runs of one part with the same seed in different arms are pairs.
+    pub seed: u64,
 }
 
 impl RunRecord {
@@ -102,6 +106,8 @@ pub fn fold<'a>(events: impl IntoIterator<Item = &'a Event>) -> LogFacts {
                         trials: Vec::new(),
                         final_scores: None,
                         budget: s.budget.total(),
+                        arm: s.arm.clone(),
+                        seed: s.seed,
                     },
                 );
             }

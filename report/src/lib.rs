@@ -7,5 +7,6 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod paired;
 pub mod plot;
 pub mod tables;

@@ -139,6 +139,54 @@ pub fn figures(facts: &LogFacts) -> Vec<(String, Figure)> {
     figs
 }
 
+/// The arm every other arm is compared with.
+pub const BASELINE_ARM: &str = "cold";
+
+/// Paired comparisons of every labelled arm against the `cold` arm (runs of a part with
+/// the same seed), per part and pooled; empty when the log has no such arms.
+fn paired_section(runs: &[RunRecord]) -> String {
+    if !runs.iter().any(|r| r.arm == BASELINE_ARM) {
+        return String::new();
+    }
+    let (comparisons, pairing) = engram_report::paired::compare(runs, BASELINE_ARM, 1);
+    if comparisons.is_empty() {
+        return String::new();
+    }
+    let mut md = format!(
+        "\n## Paired comparisons: arm − {BASELINE_ARM} (same part, same seed)\n\n\
+         Mean paired difference, bootstrap 95 % interval ({} resamples), two-sided paired \
+         sign-flip p-value (exact up to {} pairs).\n\n\
+         | arm | part | metric | pairs | mean diff | 95 % CI | p |\n|---|---|---|---|---|---|---|\n",
+        engram_report::paired::BOOTSTRAP_SAMPLES,
+        engram_report::paired::EXACT_PAIRS_MAX
+    );
+    for c in &comparisons {
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {:+.2} | [{:+.2}, {:+.2}] | {:.4} |\n",
+            c.arm,
+            c.part.as_deref().unwrap_or("**pooled**"),
+            c.metric.name(),
+            c.pairs,
+            c.mean_diff,
+            c.ci95.0,
+            c.ci95.1,
+            c.p_value
+        ));
+    }
+    if !pairing.unpaired.is_empty() {
+        let list: Vec<String> = pairing
+            .unpaired
+            .iter()
+            .map(|(run, part, arm)| format!("run {run} ({part}, {arm})"))
+            .collect();
+        md.push_str(&format!(
+            "\nLeft out (no {BASELINE_ARM} run with the same seed): {}.\n",
+            list.join(", ")
+        ));
+    }
+    md
+}
+
 /// The report as markdown (tables; figures linked by file name).
 pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
     let mut md = String::from("# Engram report\n\n");
@@ -163,6 +211,7 @@ pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
     md.push_str(&tables::similarity(&analysis::similarity_rows(facts)));
     md.push_str("\n## Cost, and trials to 90 % of each run's own final max(Q3)\n\n");
     md.push_str(&tables::costs(&analysis::cost_rows(&facts.runs)));
+    md.push_str(&paired_section(&facts.runs));
     md.push_str("\n## Figures\n\n");
     for f in figure_names {
         md.push_str(&format!("![{f}]({f}.png) ([svg]({f}.svg))\n\n"));
@@ -203,7 +252,46 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
-    use super::file_stem;
+    use super::{file_stem, paired_section};
+    use engram_report::analysis::{RunRecord, TrialPoint};
+
+    #[test]
+    fn the_paired_section_compares_labelled_arms_and_names_the_unpaired() {
+        let run = |run: u64, arm: &str, seed: u64, score: f64| RunRecord {
+            run,
+            object: "peg".into(),
+            infill: engram_events::InfillKind::Eqi,
+            transferred_from: None,
+            transferred: 0,
+            trials: (0..4)
+                .map(|i| TrialPoint {
+                    iteration: i,
+                    phase: engram_events::Phase::Init,
+                    score: Some(score),
+                    wall_us: 1,
+                })
+                .collect(),
+            final_scores: Some(vec![score]),
+            budget: 4,
+            arm: arm.into(),
+            seed,
+        };
+        assert_eq!(
+            paired_section(&[run(0, "", 1, 1.0)]),
+            "",
+            "no arms, no section"
+        );
+        let md = paired_section(&[
+            run(0, "cold", 1, 10.0),
+            run(1, "transfer-3", 1, 20.0),
+            run(2, "transfer-3", 9, 20.0),
+        ]);
+        assert!(
+            md.contains("| transfer-3 | **pooled** | final mean (%) | 1 | +10.00"),
+            "{md}"
+        );
+        assert!(md.contains("run 2 (peg, transfer-3)"), "{md}");
+    }
 
     #[test]
     fn object_names_never_escape_the_report_folder() {
