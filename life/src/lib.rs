@@ -27,6 +27,6 @@ pub mod system;
 pub use drive::{drive, load_run};
 pub use error::LifeError;
 pub use life::{live, LifeEvent, LifeReport, RunRow, TimeSplit};
-pub use plan::{Arm, LifeConfig, RunPlan, Step, DEFAULT_PARTS};
+pub use plan::{Arm, LifeConfig, RunPlan, SourceChoice, Step, DEFAULT_PARTS};
 pub use space::grasp_space;
 pub use system::{Actors, LocalEvaluator, SystemConfig};

@@ -12,9 +12,11 @@ use engram_store::Store;
 
 use crate::drive::{drive, load_run};
 use crate::error::LifeError;
+use crate::plan::SourceChoice;
 use crate::plan::{LifeConfig, Step};
-use crate::source::transfer_source;
+use crate::source::{random_points, transfer_source};
 use crate::system::Actors;
+use engram_similarity_actor::Rank;
 
 /// What a life tells its observer (a progress display) as it goes.
 #[derive(Debug, Clone)]
@@ -165,10 +167,20 @@ pub async fn live(
         }
         let mut k = finished + jobs.len() as u32;
         while jobs.len() < need {
-            let source = if step.arm.transfer_count > 0 {
-                transfer_source(actors, name, step.arm.transfer_count, space).await?
-            } else {
-                None
+            let count = step.arm.transfer_count;
+            let source = match (count, step.arm.source) {
+                (0, _) => None,
+                (_, SourceChoice::Nearest) => {
+                    transfer_source(actors, name, count, space, Rank::Nearest).await?
+                }
+                (_, SourceChoice::Farthest) => {
+                    transfer_source(actors, name, count, space, Rank::Farthest).await?
+                }
+                (_, SourceChoice::Random) => Some(random_points(
+                    config.plan.space.dim(),
+                    count,
+                    config.plan.run_seed(name, k),
+                )),
             };
             let run = actors
                 .read(|s| s.with_memories(|m| m.episodic().next_run_id()))

@@ -15,23 +15,39 @@ pub const DEFAULT_PARTS: [&str; 6] = [
     "bracket-vhacd",
 ];
 
+/// Where an arm's transferred parameter sets come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SourceChoice {
+    /// The best runs of the most similar known part (the paper's transfer).
+    #[default]
+    Nearest,
+    /// The best runs of the least similar known part: a negative control.
+    Farthest,
+    /// Random points of the unit cube, seeded by the run: a negative control.
+    Random,
+}
+
 /// How one group of runs learns: its name in the log and what it does differently.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arm {
     /// The label recorded in each run's `RunStarted` (empty: a plain life).
     pub name: String,
-    /// Parameter sets transferred from the most similar known part (0: cold start).
+    /// Parameter sets placed at the end of the initial design (0: cold start).
     pub transfer_count: usize,
+    /// Where they come from.
+    pub source: SourceChoice,
     /// Infill criterion.
     pub infill: InfillKind,
 }
 
 impl Arm {
-    /// The arm of a plain life: no label, transfer of `transfer_count` sets, EQI.
+    /// The arm of a plain life: no label, transfer of `transfer_count` sets from the
+    /// nearest part, EQI.
     pub fn plain(transfer_count: usize) -> Arm {
         Arm {
             name: String::new(),
             transfer_count,
+            source: SourceChoice::Nearest,
             infill: InfillKind::Eqi,
         }
     }
@@ -138,13 +154,11 @@ mod tests {
         let plan = RunPlan::paper(crate::grasp_space(), Budget::PAPER, 9);
         let cold = Arm {
             name: "cold".into(),
-            transfer_count: 0,
-            infill: InfillKind::Eqi,
+            ..Arm::plain(0)
         };
         let warm = Arm {
             name: "transfer".into(),
-            transfer_count: 3,
-            infill: InfillKind::Eqi,
+            ..Arm::plain(3)
         };
         let a = plan.started(4, "peg", 2, &cold, vec![]);
         let b = plan.started(9, "peg", 2, &warm, vec![]);

@@ -1,7 +1,7 @@
 //! Which known part lends its parameters to a new one.
 
 use engram_events::{SpaceDigest, TransferredPoint};
-use engram_similarity_actor::Nearest;
+use engram_similarity_actor::{Nearest, Rank};
 use engram_store::ProceduralMemory;
 
 use crate::error::LifeError;
@@ -29,13 +29,35 @@ pub fn candidates(procedural: &ProceduralMemory, part: &str, space: SpaceDigest)
         .collect()
 }
 
-/// The most similar other part with finished runs on `space`, and its `count` best
-/// parameter sets (one per run); `None` when no part qualifies.
+/// The name random control points are recorded under as their source.
+pub const RANDOM_SOURCE: &str = "random-control";
+
+/// `count` random points of the `dim`-cube, seeded by the run (a negative control arm).
+pub fn random_points(dim: usize, count: usize, run_seed: u64) -> Source {
+    let mut rng = engram_rng::Rng::stream(run_seed, engram_rng::Purpose::RandomControl, 0);
+    Source {
+        object: RANDOM_SOURCE.into(),
+        distance: f32::NAN,
+        points: (0..count)
+            .map(|_| TransferredPoint {
+                from_object: RANDOM_SOURCE.into(),
+                from_run: engram_events::RUN_ID_MAX,
+                unit_params: (0..dim).map(|_| rng.uniform()).collect(),
+                final_mean: 0.0,
+            })
+            .collect(),
+    }
+}
+
+/// The most (`Rank::Nearest`) or least (`Rank::Farthest`) similar other part with
+/// finished runs on `space`, and its `count` best parameter sets (one per run); `None`
+/// when no part qualifies.
 pub async fn transfer_source(
     actors: &Actors,
     part: &str,
     count: usize,
     space: SpaceDigest,
+    rank: Rank,
 ) -> Result<Option<Source>, LifeError> {
     let procedural = actors
         .read(|s| s.with_memories(|m| m.procedural().clone()))
@@ -52,6 +74,7 @@ pub async fn transfer_source(
         .send(Nearest {
             object: part.to_string(),
             among: Some(among),
+            rank,
         })
         .await
         .map_err(|_| LifeError::ActorGone("similarity"))?
@@ -76,4 +99,23 @@ pub async fn transfer_source(
             points,
         }
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_control_points_are_seeded_by_the_run_and_in_the_cube() {
+        let a = random_points(9, 3, 42);
+        assert_eq!(a.points, random_points(9, 3, 42).points);
+        assert_ne!(a.points, random_points(9, 3, 43).points);
+        assert_eq!(a.points.len(), 3);
+        assert!(a
+            .points
+            .iter()
+            .all(|p| p.unit_params.len() == 9
+                && p.unit_params.iter().all(|u| (0.0..1.0).contains(u))));
+        assert_eq!(a.object, RANDOM_SOURCE);
+    }
 }

@@ -25,6 +25,8 @@ pub enum Purpose {
     FinalModel,
     /// The robot's side of one trial: heap and camera (index = iteration).
     Heap,
+    /// Random parameter sets of a negative control arm (index 0).
+    RandomControl,
 }
 
 impl Purpose {
@@ -35,6 +37,7 @@ impl Purpose {
             Purpose::Proposal => u64::from_be_bytes(*b"p:propos"),
             Purpose::FinalModel => u64::from_be_bytes(*b"p:finalm"),
             Purpose::Heap => u64::from_be_bytes(*b"p:heaps_"),
+            Purpose::RandomControl => u64::from_be_bytes(*b"p:random"),
         }
     }
 }
@@ -132,6 +135,7 @@ mod tests {
             Purpose::Proposal,
             Purpose::FinalModel,
             Purpose::Heap,
+            Purpose::RandomControl,
         ];
         let mut firsts = std::collections::HashSet::new();
         for seed in [0, 1, 42] {

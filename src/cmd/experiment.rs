@@ -17,7 +17,7 @@ use engram_sim::eval::{evaluate, SimConfig};
 use engram_sim::pipeline::GraspParams;
 use engram_store::Store;
 
-use engram_life::{Arm, LifeConfig, RunPlan, Step};
+use engram_life::{Arm, LifeConfig, RunPlan, SourceChoice, Step};
 use engram_similarity::compare::Method;
 
 use super::life::{self, Setup};
@@ -59,6 +59,12 @@ pub enum Which {
     Expert,
     /// EQI against EI, and transferring 0/1/3/5 sets, on C1 from C2.
     Ablation,
+    /// The paired experiment of transfer (issue 14): cold runs of all six parts, then
+    /// on A, B, C1, D paired arms — the paper's transfer (3 sets from the most similar
+    /// part) and two negative controls (3 sets from the least similar part, 3 random
+    /// points) — and on C1 the dose, 1 and 5 sets. Run k of a part has the same seeds
+    /// in every arm; `engram report` compares the arms pair by pair.
+    Paired,
 }
 
 /// The paper's objects in the simulated catalogue: A, B, C1, C2, D, D′.
@@ -82,10 +88,16 @@ pub const EXPERT: [f64; 9] = [0.005, 1.0, 0.02, 40.0, 20.0, 0.01, 0.008, 0.015, 
 /// The arm of `transfer_count` sets and `infill`, named so every experiment that learns
 /// a part the same way counts the same runs: `cold`, `transfer-3`, `cold-ei`, ….
 fn arm(transfer_count: usize, infill: InfillKind) -> Arm {
-    let base = if transfer_count == 0 {
-        "cold".to_string()
-    } else {
-        format!("transfer-{transfer_count}")
+    arm_from(transfer_count, SourceChoice::Nearest, infill)
+}
+
+/// The arm of `transfer_count` sets from `source`: `farthest-3`, `random-3`, ….
+fn arm_from(transfer_count: usize, source: SourceChoice, infill: InfillKind) -> Arm {
+    let base = match (transfer_count, source) {
+        (0, _) => "cold".to_string(),
+        (n, SourceChoice::Nearest) => format!("transfer-{n}"),
+        (n, SourceChoice::Farthest) => format!("farthest-{n}"),
+        (n, SourceChoice::Random) => format!("random-{n}"),
     };
     let name = match infill {
         InfillKind::Eqi => base,
@@ -96,6 +108,7 @@ fn arm(transfer_count: usize, infill: InfillKind) -> Arm {
     Arm {
         name,
         transfer_count,
+        source,
         infill,
     }
 }
@@ -137,6 +150,42 @@ pub fn plan(which: Which, runs: u32) -> Vec<Step> {
                 s.push(step("peg", runs, count, InfillKind::Eqi));
             }
             s.push(step("peg", runs, 0, InfillKind::Ei));
+            s
+        }
+        Which::Paired => {
+            // The sources need as many finished runs as sets are transferred: five for
+            // the dose on C1 (from C2), three elsewhere.
+            let mut s: Vec<Step> = PAPER_PARTS
+                .iter()
+                .map(|(_, p)| {
+                    step(
+                        p,
+                        if *p == "peg-xl" {
+                            runs.max(5)
+                        } else {
+                            runs.max(3)
+                        },
+                        0,
+                        InfillKind::Eqi,
+                    )
+                })
+                .collect();
+            for p in TRANSFER_PARTS {
+                for source in [
+                    SourceChoice::Nearest,
+                    SourceChoice::Farthest,
+                    SourceChoice::Random,
+                ] {
+                    s.push(Step {
+                        part: p.into(),
+                        runs,
+                        arm: arm_from(3, source, InfillKind::Eqi),
+                    });
+                }
+            }
+            for count in [1, 5] {
+                s.push(step("peg", runs, count, InfillKind::Eqi));
+            }
             s
         }
         Which::Expert => Vec::new(),
@@ -264,6 +313,30 @@ fn expert(store: &Store, heaps: usize, attempts: usize, out: &Path) -> anyhow::R
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_paired_experiment_has_its_arms_and_controls_on_every_paper_pair() {
+        let p = plan(Which::Paired, 12);
+        // Sources first: every part cold, peg-xl with enough runs for 5 sets.
+        assert!(p[..6].iter().all(|s| s.arm.name == "cold" && s.runs >= 12));
+        for part in TRANSFER_PARTS {
+            let arms: Vec<&str> = p
+                .iter()
+                .filter(|s| s.part == part)
+                .map(|s| s.arm.name.as_str())
+                .collect();
+            for want in ["cold", "transfer-3", "farthest-3", "random-3"] {
+                assert!(arms.contains(&want), "{part}: {arms:?}");
+            }
+        }
+        let dose: Vec<usize> = p
+            .iter()
+            .filter(|s| s.part == "peg" && s.arm.source == SourceChoice::Nearest)
+            .map(|s| s.arm.transfer_count)
+            .collect();
+        assert_eq!(dose, vec![0, 3, 1, 5]);
+        assert_eq!(plan(Which::Paired, 1)[3].runs, 5, "peg-xl can lend 5 sets");
+    }
 
     #[test]
     fn experiment_two_learns_after_experiment_one_and_transfers_what_the_sources_have() {

@@ -170,6 +170,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     );
     let arm = Arm {
         name: String::new(),
+        source: engram_life::SourceChoice::Nearest,
         transfer_count: match args.transfer {
             TransferArg::Nearest => args.transfer_count,
             TransferArg::Off => 0,

@@ -66,6 +66,18 @@ pub struct Nearest {
     pub object: String,
     /// Only these candidates, if given.
     pub among: Option<Vec<String>>,
+    /// The most similar candidate, or (a negative control) the least similar.
+    pub rank: Rank,
+}
+
+/// Which end of the similarity ranking a [`Nearest`] query wants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Rank {
+    /// The most similar known object (the paper's transfer source).
+    #[default]
+    Nearest,
+    /// The least similar one: a negative control for transfer experiments.
+    Farthest,
 }
 
 /// A cloud taken from the bus, checked and prepared, or refused.
@@ -113,6 +125,7 @@ impl SimilarityActor {
         semantic: &SemanticMemory,
         object: &str,
         among: Option<&[String]>,
+        rank: Rank,
     ) -> Result<Option<(String, f32)>, SimilarityError> {
         let mine = self
             .describe(semantic, object)
@@ -126,7 +139,11 @@ impl SimilarityActor {
                 continue;
             };
             let d = self.comparer.distance(&mine, &theirs);
-            if best.as_ref().is_none_or(|(_, bd)| d < *bd) {
+            let better = |bd: f32| match rank {
+                Rank::Nearest => d < bd,
+                Rank::Farthest => d > bd,
+            };
+            if best.as_ref().is_none_or(|(_, bd)| better(*bd)) {
                 best = Some((name.clone(), d));
             }
         }
@@ -204,7 +221,9 @@ impl Handler<Nearest> for SimilarityActor {
         Box::pin(
             semantic(&self.memory)
                 .into_actor(self)
-                .map(move |s, act, _| act.nearest_in(&s?, &msg.object, msg.among.as_deref())),
+                .map(move |s, act, _| {
+                    act.nearest_in(&s?, &msg.object, msg.among.as_deref(), msg.rank)
+                }),
         )
     }
 }
@@ -256,7 +275,7 @@ impl Handler<FromBus> for SimilarityActor {
         };
         Box::pin(work.into_actor(self).map(move |res, act, _| {
             let answer = res.and_then(|(seqs, s)| {
-                let nearest = act.nearest_in(&s, &object, None)?;
+                let nearest = act.nearest_in(&s, &object, None, Rank::Nearest)?;
                 Ok((seqs, nearest))
             });
             match answer {
