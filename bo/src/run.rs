@@ -84,6 +84,9 @@ pub enum RunError {
     /// A result for an iteration that has no order out (answered twice, or too late).
     #[error("trial {0} has no order out")]
     NotOut(u32),
+    /// A recorded trial is not the proposal its batch makes again.
+    #[error("recorded trial {0} is not the proposal its batch makes")]
+    ReplayMismatch(u32),
     /// `commit` of an event that is not the next one released.
     #[error("commit of trial {got}, expected trial {expected}")]
     CommitOrder {
@@ -185,6 +188,18 @@ impl fmt::Display for Status {
     }
 }
 
+/// Where the batch holding iteration `it` starts: batches of `parallel` from 0, the final
+/// phase starting one of its own.
+fn batch_start(started: &RunStarted, it: u32) -> u32 {
+    let q = started.parallel.max(1);
+    let final_starts = started.budget.init + started.budget.infill;
+    if it < final_starts {
+        it / q * q
+    } else {
+        final_starts + (it - final_starts) / q * q
+    }
+}
+
 /// One run as a state machine over orders, results and commits.
 #[derive(Debug, Clone)]
 pub struct Run {
@@ -221,7 +236,27 @@ impl Run {
             });
         }
         let config = BoConfig::from_run_started(&started)?;
-        let opt = Optimizer::resume(config, trials)?;
+        // A run stopped inside a batch resumes at the batch's start: the batch is asked
+        // again (proposals are pure) and its recorded members are told, so every later
+        // batch starts where it would have.
+        let b = batch_start(&started, trials.len() as u32) as usize;
+        let at_batch = Run::at(
+            started.clone(),
+            Optimizer::resume(config.clone(), &trials[..b.min(trials.len())])?,
+            limits,
+        );
+        match at_batch.and_then(|mut run| run.retell(&trials[b.min(trials.len())..]).map(|()| run))
+        {
+            Ok(run) => Ok(run),
+            // A log written with other batch boundaries (an older Engram): replay it all.
+            Err(RunError::ReplayMismatch(_)) => {
+                Run::at(started, Optimizer::resume(config, trials)?, limits)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    fn at(started: RunStarted, opt: Optimizer, limits: Limits) -> Result<Run, RunError> {
         let told = opt.next_iteration();
         Ok(Run {
             started,
@@ -236,6 +271,24 @@ impl Run {
             failures_in_a_row: 0,
             interrupted: false,
         })
+    }
+
+    /// Asks the current batch again and tells it `trials`, its recorded members.
+    fn retell(&mut self, trials: &[TrialEvaluated]) -> Result<(), RunError> {
+        if trials.is_empty() {
+            return Ok(());
+        }
+        self.ask_batch()?;
+        for t in trials {
+            match self.batch.pop_front() {
+                Some(p) if p.iteration == t.iteration && p.unit == t.unit_params => {}
+                _ => return Err(RunError::ReplayMismatch(t.iteration)),
+            }
+            self.opt.tell(t.iteration, &t.evaluation())?;
+            self.next_release += 1;
+            self.next_commit += 1;
+        }
+        Ok(())
     }
 
     /// The run's first event.

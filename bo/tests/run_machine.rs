@@ -107,17 +107,13 @@ fn parallel_results_are_released_in_iteration_order_and_resume_exactly() {
     let iterations: Vec<u32> = log.iter().map(|t| t.iteration).collect();
     assert_eq!(iterations, (0..14).collect::<Vec<_>>());
     // Resuming from any prefix of the log hands out exactly the remaining orders.
-    for cut in [0, 3, 6, 7, 9, 11, 12] {
+    for cut in 0..=14 {
         let mut resumed = Run::resume(started(3, 5, 3), &log[..cut], Limits::default()).unwrap();
         let (rest, _) = drive(&mut resumed, |o| {
             Evaluation::score(branin(&o.proposal.unit))
         });
-        // A cut inside a batch re-asks that batch from its cut: compare from the next
-        // batch boundary on (batches of 3 from 0, the final phase starting its own).
-        let boundary = |i: u32| matches!(i, 0 | 3 | 6 | 9 | 11 | 14);
-        if boundary(cut as u32) {
-            assert_eq!(rest, orders[cut..].to_vec(), "resumed at {cut}");
-        }
+        // Inside a batch too: the batch is asked again and its recorded members told.
+        assert_eq!(rest, orders[cut..].to_vec(), "resumed at {cut}");
     }
 }
 

@@ -23,6 +23,7 @@
 //!
 //! Each pub-sub service has a companion event service `<name>/wake` that publishers
 //! notify after sending, so subscribers sleep instead of polling.
+#![deny(missing_docs)]
 
 pub mod cleanup;
 pub mod domain;

@@ -93,16 +93,14 @@ fn runs_of_step(
     step: &Step,
     space: SpaceDigest,
     by_arm: bool,
-) -> Vec<(RunId, bool)> {
-    store
-        .with_memories(|m| {
-            m.episodic()
-                .runs_in(&step.part, space)
-                .filter(|(_, r)| !by_arm || r.arm == step.arm.name)
-                .map(|(id, r)| (id, r.finished_seq.is_some()))
-                .collect()
-        })
-        .unwrap_or_default()
+) -> Result<Vec<(RunId, bool)>, engram_store::StoreError> {
+    store.with_memories(|m| {
+        m.episodic()
+            .runs_in(&step.part, space)
+            .filter(|(_, r)| !by_arm || r.arm == step.arm.name)
+            .map(|(id, r)| (id, r.finished_seq.is_some()))
+            .collect()
+    })
 }
 
 /// Lives `config` on `actors` (which must include a similarity actor) until every step
@@ -139,7 +137,7 @@ pub async fn live(
             })?;
         let (of, by_arm) = (step.clone(), config.by_arm);
         let runs = actors
-            .read(move |s| Ok(runs_of_step(s, &of, space, by_arm)))
+            .read(move |s| runs_of_step(s, &of, space, by_arm))
             .await?;
         let finished = runs.iter().filter(|(_, f)| *f).count() as u32;
         for _ in 0..finished.min(step.runs) {
@@ -187,7 +185,16 @@ pub async fn live(
                 .await?;
             let (transferred, from) = match source {
                 Some(s) => (s.points, Some((s.object, s.distance))),
-                None => (Vec::new(), None),
+                None => {
+                    if count > 0 {
+                        tracing::warn!(
+                            part = name.as_str(),
+                            arm = step.arm.name.as_str(),
+                            "no known part to transfer from yet: this run of the arm starts cold"
+                        );
+                    }
+                    (Vec::new(), None)
+                }
             };
             let started = config.plan.started(run, name, k, &step.arm, transferred);
             // Refuse a bad configuration before anything is recorded.
@@ -205,7 +212,6 @@ pub async fn live(
         let at_once = actors.optimizers.len().max(1);
         while !jobs.is_empty() {
             let batch: Vec<Job> = jobs.drain(..at_once.min(jobs.len())).collect();
-            let t = Instant::now();
             let mut meta = Vec::with_capacity(batch.len());
             let mut drives = Vec::with_capacity(batch.len());
             for (i, job) in batch.into_iter().enumerate() {
@@ -221,7 +227,7 @@ pub async fn live(
                     told: job.trials.len() as u32,
                 });
                 let obs = observer.clone();
-                drives.push(drive(
+                let driving = drive(
                     &actors.optimizers[i],
                     job.started,
                     job.trials,
@@ -233,12 +239,17 @@ pub async fn live(
                             status: status.clone(),
                         })
                     }),
-                ));
+                );
+                // Each run's own wall time, not its batch's.
+                drives.push(async move {
+                    let t = Instant::now();
+                    (driving.await, t.elapsed())
+                });
                 meta.push((run, job.from));
             }
             let reports = futures_util::future::join_all(drives).await;
             let mut stopped = None;
-            for ((run, from), report) in meta.into_iter().zip(reports) {
+            for ((run, from), (report, took)) in meta.into_iter().zip(reports) {
                 let report = report?;
                 match report.ending {
                     Ending::Finished(f) => {
@@ -247,7 +258,7 @@ pub async fn live(
                             run,
                             from,
                             final_scores: f.final_scores,
-                            seconds: t.elapsed().as_secs_f64(),
+                            seconds: took.as_secs_f64(),
                             timing: report.timing,
                         };
                         observer(LifeEvent::RunEnds(row.clone()));

@@ -33,6 +33,11 @@ pub enum Command {
         /// Time limit of one external evaluation.
         #[arg(long, default_value = "10m", value_parser = humantime::parse_duration)]
         trial_timeout: Duration,
+        /// Robots (each with its own backend: its own child process for --external):
+        /// how many trials this evaluator works on at once (lives with --jobs or
+        /// --parallel send several).
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        robots: usize,
     },
     /// The similarity actor: registers clouds from `engram/vision/cloud` in the semantic
     /// memory of --data (with its memory actor, the log's single writer) and answers
@@ -53,7 +58,9 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
         Command::Evaluator {
             external,
             trial_timeout,
+            robots,
         } => {
+            anyhow::ensure!((1..=64).contains(&robots), "--robots must be 1 to 64");
             let backend = match external {
                 Some(command) => Backend::External {
                     argv: engram_robot_actor::split_command(&command)?,
@@ -61,7 +68,7 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
                 },
                 None => Backend::Sim(engram_sim::eval::SimConfig::default()),
             };
-            evaluator(backend)
+            evaluator(backend, robots)
         }
         Command::Similarity {
             compare,
@@ -90,11 +97,11 @@ fn serve_until_stopped(system: &actix_rt::SystemRunner, arbiters: Vec<Arbiter>) 
 }
 
 /// `engram actor evaluator`: the evaluator and its robot, until stopped.
-fn evaluator(backend: Backend) -> anyhow::Result<ExitCode> {
+fn evaluator(backend: Backend, robots: usize) -> anyhow::Result<ExitCode> {
     let system = actix_rt::System::new();
     let arbiter = Arbiter::new();
     let handle = arbiter.handle();
-    let robots = engram_robot_actor::start(backend, 1);
+    let robots = engram_robot_actor::start(backend, robots);
     let robot = robots.addr.clone();
     let addr = system.block_on(async move {
         engram_evaluator_actor::start(robot, grasp_space(), "engram-evaluator", &handle)

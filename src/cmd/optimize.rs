@@ -216,6 +216,13 @@ fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<R
         bail!("--space SPACE.toml is required to start a run (or give --resume RUN)");
     };
     let space = crate::space_file::read(path)?;
+    let bus_max = engram_bus::payload::MAX_PARAMS;
+    anyhow::ensure!(
+        space.dim() <= bus_max,
+        "{} has {} parameters; a trial on the bus carries at most {bus_max}",
+        path.display(),
+        space.dim()
+    );
     let seed = args.seed.unwrap_or_else(clock_seed);
     let direction = if args.minimize {
         Direction::Minimize

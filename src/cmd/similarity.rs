@@ -41,9 +41,10 @@ pub enum Command {
         /// Pre-trained weights.
         #[arg(long, value_name = "FILE.safetensors")]
         model: Option<PathBuf>,
-        /// Output weights.
-        #[arg(long, default_value = "models/pointnet-finetuned.safetensors")]
-        out: PathBuf,
+        /// Output weights (default: DATA/models/pointnet.safetensors, where the model
+        /// search finds it).
+        #[arg(long, value_name = "FILE.safetensors")]
+        out: Option<PathBuf>,
         /// Wall-clock limit in minutes.
         #[arg(long, default_value_t = 3.0)]
         minutes: f64,
@@ -95,9 +96,11 @@ pub enum Command {
 /// Arguments of `engram similarity train`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// Output weights (a .json with the run's facts is written beside it).
-    #[arg(long, default_value = "models/pointnet.safetensors")]
-    out: PathBuf,
+    /// Output weights, a .json with the run's facts beside it (default:
+    /// DATA/models/pointnet.safetensors, where the model search finds it; the weights
+    /// built into the binary are `models/pointnet.safetensors` of the checkout).
+    #[arg(long, value_name = "FILE.safetensors")]
+    out: Option<PathBuf>,
     /// Wall-clock limit in minutes.
     #[arg(long, default_value_t = 15.0)]
     minutes: f64,
@@ -123,7 +126,8 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Train(args) => {
             let line = std::env::args().collect::<Vec<_>>().join(" ");
-            train(&args, &line)?;
+            let out = args.out.clone().unwrap_or_else(|| default_out(data));
+            train(&args, &out, &line)?;
         }
         Command::Finetune {
             model,
@@ -133,6 +137,7 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
             seed,
         } => {
             let source = crate::model::find(model.as_deref(), data)?;
+            let out = out.unwrap_or_else(|| default_out(data));
             finetune(&source, &out, minutes, steps, seed)?;
         }
         Command::Add {
@@ -172,7 +177,12 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
 }
 
 /// `engram similarity train`: pre-trains on the procedural dataset and the catalogue.
-fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
+/// Where trained weights go by default: where the model search looks.
+fn default_out(data: &Path) -> PathBuf {
+    data.join("models").join(crate::model::FILE_NAME)
+}
+
+fn train(args: &TrainArgs, out: &Path, command_line: &str) -> anyhow::Result<()> {
     let classes = training_classes();
     let cfg = TrainConfig {
         points: args.points,
@@ -198,10 +208,10 @@ fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
             );
         }
     })?;
-    if let Some(dir) = args.out.parent() {
+    if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    train::save(&varmap, &args.out)?;
+    train::save(&varmap, out)?;
     let names: Vec<&str> = classes.iter().map(|(n, _)| n.as_str()).collect();
     let meta = json!({
         "command": command_line,
@@ -217,7 +227,7 @@ fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
         "loss_last": report.loss_last,
         "train_accuracy_last_10pct": report.train_accuracy,
     });
-    let meta_path = args.out.with_extension("json");
+    let meta_path = out.with_extension("json");
     std::fs::write(&meta_path, serde_json::to_string_pretty(&meta)? + "\n")
         .with_context(|| format!("writing {}", meta_path.display()))?;
     println!(
@@ -228,7 +238,7 @@ fn train(args: &TrainArgs, command_line: &str) -> anyhow::Result<()> {
         report.loss_first,
         report.loss_last,
         100.0 * report.train_accuracy,
-        args.out.display(),
+        out.display(),
         meta_path.display()
     );
     Ok(())
@@ -271,6 +281,9 @@ fn finetune(
             eprintln!("step {step:5}  loss {loss:.3}");
         }
     })?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     train::save(&varmap, out)?;
     println!(
         "fine-tuned the head on {} parts: {} steps, loss {:.3} → {:.3}, train accuracy {:.1} %; wrote {}",

@@ -84,14 +84,22 @@ pub fn to_line(record: &Record) -> String {
 pub fn from_line(line: &str) -> Result<(u64, u64, Event), String> {
     let raw: LineIn = serde_json::from_str(line).map_err(|e| e.to_string())?;
     let ty = EventType::from_name(&raw.ty).ok_or_else(|| format!("unknown type {:?}", raw.ty))?;
-    if raw.schema != ty.schema_version() {
+    if !ty.schema_versions().contains(&raw.schema) {
         return Err(format!("{} schema {} is not supported", raw.ty, raw.schema));
     }
     let bad = |e: serde_json::Error| format!("{} payload: {e}", raw.ty);
     let p = raw.payload;
     let event = match ty {
         EventType::ObjectObserved => Event::ObjectObserved(serde_json::from_value(p).map_err(bad)?),
-        EventType::RunStarted => Event::RunStarted(serde_json::from_value(p).map_err(bad)?),
+        EventType::RunStarted => {
+            let mut e: engram_events::RunStarted = serde_json::from_value(p).map_err(bad)?;
+            if raw.schema == 1 {
+                // As the binary v1 decoder does: no arm, the default heap seed.
+                e.arm.clear();
+                e.heap_seed = engram_events::RunStarted::default_heap_seed(e.seed);
+            }
+            Event::RunStarted(e)
+        }
         EventType::TrialEvaluated => Event::TrialEvaluated(serde_json::from_value(p).map_err(bad)?),
         EventType::RunFinished => Event::RunFinished(serde_json::from_value(p).map_err(bad)?),
         EventType::EmbeddingComputed => {

@@ -126,3 +126,40 @@ fn a_run_id_near_the_end_of_u64_is_refused() {
     ));
     assert_eq!(copy.next_seq(), 0);
 }
+
+#[test]
+fn an_export_written_before_run_started_v2_still_imports() {
+    let a = tempfile::tempdir().unwrap();
+    let store = Store::open(a.path()).unwrap();
+    store.append_batch(&common::lifelong_log(21, 1, 3)).unwrap();
+    // What an older Engram wrote: run_started at schema 1, without arm and heap_seed.
+    let old: String = export_to_string(&store)
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            if v["type"] == "run_started" {
+                v["schema"] = 1.into();
+                let p = v["payload"].as_object_mut().unwrap();
+                p.remove("arm");
+                p.remove("heap_seed");
+            }
+            v.to_string() + "\n"
+        })
+        .collect();
+    let b = tempfile::tempdir().unwrap();
+    let copy = Store::open(b.path()).unwrap();
+    jsonl::import(&copy, old.as_bytes()).unwrap();
+    let started = copy
+        .read_from(0)
+        .map(Result::unwrap)
+        .find_map(|r| match r.event {
+            engram_events::Event::RunStarted(s) => Some(s),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(
+        started.heap_seed,
+        engram_events::RunStarted::default_heap_seed(started.seed)
+    );
+    assert_eq!(started.arm, "");
+}

@@ -5,11 +5,12 @@
 //! on the robot's own computer); the optimizer finds it through the bus either way.
 //! A request that does not make sense (wrong dimension, values outside [0, 1], an
 //! unreadable object name) is answered with a failed result naming the problem.
+#![deny(missing_docs)]
 
 use std::time::Instant;
 
 use actix::prelude::*;
-use engram_actor_kit::Forward;
+use engram_actor_kit::{micros, Forward};
 use engram_bus::payload::MAX_PARAMS;
 use engram_bus::{Bus, BusError, Publisher, Subscription, Topic, TrialRequest, TrialResult};
 use engram_events::ParamSpace;
@@ -152,10 +153,6 @@ impl Handler<Trial> for EvaluatorActor {
     }
 }
 
-fn micros(d: std::time::Duration) -> u64 {
-    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
-}
-
 /// Starts an evaluator driving `robot` (see `engram_robot_actor::start`: as many robots
 /// as trials are evaluated at once) on `arbiter`; `node_name` names the evaluator on
 /// the bus. Returns once it is listening.
@@ -172,6 +169,8 @@ pub fn start(
             // The ports are made here, on the actor's thread.
             let bus = Bus::join(&name)?;
             let p = bus.publisher::<TrialResult>(Topic::TrialResult)?;
+            // Room for every trial out at once from every optimizer of a busy host.
+            ctx.set_mailbox_capacity(1024);
             let to_me = Forward::new(ctx.address(), "trial request");
             let sub = engram_bus::subscribe::<TrialRequest>(
                 &format!("{name}-requests"),

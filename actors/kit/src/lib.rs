@@ -77,3 +77,8 @@ impl<A: Actor> Forward<A> {
         }
     }
 }
+
+/// A duration in whole µs, saturating (timings reported by the actors).
+pub fn micros(d: std::time::Duration) -> u64 {
+    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
+}

@@ -6,6 +6,7 @@
 //! so the store has one owner. Anyone who missed an announcement (the bus drops the
 //! oldest samples of a slow subscriber) catches up with [`Read`] and
 //! `Store::read_from(seq)`.
+#![deny(missing_docs)]
 
 use std::ops::Range;
 

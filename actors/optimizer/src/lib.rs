@@ -6,6 +6,7 @@
 //! memory actor appends and flushes, and only then is the engine told — so the log is
 //! always at least as far as the engine. An order that no evaluator answers within
 //! the trial timeout is a failed trial; the run goes on.
+#![deny(missing_docs)]
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -13,7 +14,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
-use engram_actor_kit::Forward;
+use engram_actor_kit::{micros, Forward};
 use engram_bo::run::{Ending, Limits, Next, Order, Run, RunError, Status};
 use engram_bus::{Bus, BusError, Publisher, Subscription, Text, Topic, TrialRequest, TrialResult};
 use engram_events::{Evaluation, Event, RunStarted, TrialEvaluated};
@@ -36,6 +37,9 @@ pub enum DriveError {
     /// The bus failed.
     #[error("bus: {0}")]
     Bus(#[from] BusError),
+    /// The run's space has more parameters than a trial request carries.
+    #[error("the run has {0} parameters; a trial on the bus carries at most {max}", max = engram_bus::payload::MAX_PARAMS)]
+    TooManyParams(usize),
     /// Another run is being driven.
     #[error("run {0} is still being driven")]
     Busy(u64),
@@ -120,6 +124,9 @@ struct Driving {
 /// timer's clock arithmetic; the command line refuses it before anything is recorded.
 pub const TRIAL_TIMEOUT_MAX: Duration = Duration::from_secs(30 * 24 * 3600);
 
+/// Messages the actor's mailbox holds (answers arrive at most `parallel` at a time).
+pub const MAILBOX_CAPACITY: usize = 256;
+
 /// Settings of the optimizer actor.
 #[derive(Debug, Clone)]
 pub struct OptimizerSettings {
@@ -146,10 +153,6 @@ pub struct OptimizerActor {
 
 impl Actor for OptimizerActor {
     type Context = Context<Self>;
-}
-
-fn micros(d: Duration) -> u64 {
-    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
 }
 
 impl OptimizerActor {
@@ -361,6 +364,10 @@ impl Handler<Drive> for OptimizerActor {
             let busy = d.run.started().run;
             return Box::pin(async move { Err(DriveError::Busy(busy)) });
         }
+        let dim = msg.started.space.dim();
+        if dim > engram_bus::payload::MAX_PARAMS {
+            return Box::pin(async move { Err(DriveError::TooManyParams(dim)) });
+        }
         let run = match Run::resume(msg.started, &msg.trials, self.settings.limits) {
             Ok(r) => r,
             Err(e) => return Box::pin(async move { Err(e.into()) }),
@@ -424,16 +431,20 @@ pub fn start(
     settings: OptimizerSettings,
     arbiter: &ArbiterHandle,
 ) -> Result<Addr<OptimizerActor>, BusError> {
+    let me = requester_id();
     engram_actor_kit::start_with_ports(
         arbiter,
-        |ctx: &mut Context<OptimizerActor>| {
+        move |ctx: &mut Context<OptimizerActor>| {
             let bus = Bus::join("engram-optimizer")?;
             let p = bus.publisher::<TrialRequest>(Topic::TrialRequest)?;
+            // Only answers to this actor's requests reach its mailbox (several optimizers
+            // share a process and the bus): the mailbox is never filled by others' answers.
+            ctx.set_mailbox_capacity(MAILBOX_CAPACITY);
             let to_me = Forward::new(ctx.address(), "answer");
             let sub = engram_bus::subscribe::<TrialResult>(
                 "engram-optimizer-answers",
                 Topic::TrialResult,
-                move |_, r| to_me.send(Answer(*r)),
+                move |_, r| r.request != me || to_me.send(Answer(*r)),
             )?;
             Ok((p, bus, sub))
         },
@@ -443,7 +454,7 @@ pub fn start(
                 None => (None, None),
             };
             OptimizerActor {
-                me: requester_id(),
+                me,
                 memory,
                 settings,
                 driving: None,

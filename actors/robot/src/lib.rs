@@ -7,6 +7,7 @@
 //! ([`Backend::Function`], synthetic black boxes for demos and tests). The robot is a
 //! `SyncActor`: physics never blocks an arbiter, and [`start`] runs as many robots as
 //! trials may be out at once, each with its own backend (its own child process).
+#![deny(missing_docs)]
 
 pub mod external;
 

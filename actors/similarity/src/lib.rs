@@ -8,6 +8,7 @@
 //! memory actor), compared with every other known object, and answered on
 //! `engram/similarity/nearest`. A bad cloud is refused with a logged reason and an
 //! answer saying why; the actor keeps running.
+#![deny(missing_docs)]
 
 use std::ops::Range;
 
