@@ -33,6 +33,8 @@ pub mod port;
 pub mod topic;
 
 pub use error::BusError;
+/// The marker of types that may live in shared memory (re-exported from iceoryx2).
+pub use iceoryx2::prelude::ZeroCopySend;
 pub use payload::{Committed, NearestAnswer, Point, Text, TrialRequest, TrialResult};
 pub use port::{subscribe, Bus, CloudPublisher, Clouds, Inbox, Publisher, Subscription};
 pub use topic::Topic;

@@ -10,9 +10,9 @@
 use std::time::Instant;
 
 use actix::prelude::*;
-use engram_actor_kit::{micros, Forward};
+use engram_actor_kit::{micros, Forward, Ports};
 use engram_bus::payload::MAX_PARAMS;
-use engram_bus::{Bus, BusError, Publisher, Subscription, Topic, TrialRequest, TrialResult};
+use engram_bus::{BusError, Topic, TrialRequest, TrialResult};
 use engram_events::ParamSpace;
 use engram_robot_actor::{Evaluation, Grasp, Grasped, RobotActor};
 
@@ -21,15 +21,14 @@ pub struct EvaluatorActor {
     robot: Addr<RobotActor>,
     space: ParamSpace,
     // Dropped in this order: the subscription thread, the publisher, its node.
-    _requests: Option<Subscription>,
-    results: Option<(Publisher<TrialResult>, Bus)>,
+    ports: Option<Ports<TrialResult>>,
 }
 
 impl EvaluatorActor {
     fn publish(&self, result: TrialResult) {
-        match &self.results {
-            Some((p, _)) => {
-                if let Err(e) = p.send(result) {
+        match &self.ports {
+            Some(ports) => {
+                if let Err(e) = ports.publisher.send(result) {
                     tracing::error!("publishing the result of trial {}: {e}", result.iteration);
                 }
             }
@@ -166,30 +165,21 @@ pub fn start(
     let addr = engram_actor_kit::start_with_ports(
         arbiter,
         move |ctx: &mut Context<EvaluatorActor>| {
-            // The ports are made here, on the actor's thread.
-            let bus = Bus::join(&name)?;
-            let p = bus.publisher::<TrialResult>(Topic::TrialResult)?;
-            // Room for every trial out at once from every optimizer of a busy host.
+            // The ports are made here, on the actor's thread. Room in the mailbox for
+            // every trial out at once from every optimizer of a busy host.
             ctx.set_mailbox_capacity(1024);
             let to_me = Forward::new(ctx.address(), "trial request");
-            let sub = engram_bus::subscribe::<TrialRequest>(
-                &format!("{name}-requests"),
+            Ports::open::<TrialRequest>(
+                &name,
+                Topic::TrialResult,
                 Topic::TrialRequest,
                 move |_, r| to_me.send(Trial(*r)),
-            )?;
-            Ok((p, bus, sub))
+            )
         },
-        move |ports| {
-            let (requests, results) = match ports {
-                Some((p, bus, sub)) => (Some(sub), Some((p, bus))),
-                None => (None, None),
-            };
-            EvaluatorActor {
-                robot,
-                space,
-                _requests: requests,
-                results,
-            }
+        move |ports| EvaluatorActor {
+            robot,
+            space,
+            ports,
         },
     )?;
     tracing::info!(

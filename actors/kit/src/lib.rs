@@ -10,7 +10,8 @@
 
 use actix::dev::ToEnvelope;
 use actix::prelude::*;
-use engram_bus::BusError;
+use engram_bus::port::{Receive, Subscribable};
+use engram_bus::{Bus, BusError, Publisher, Subscription, Topic};
 
 /// Starts `A` on `arbiter`: `ports` makes its bus ports on the actor's thread, `build`
 /// makes the actor from them (`None` when they failed; the actor is then stopped at
@@ -39,6 +40,39 @@ where
         Ok(Ok(())) => Ok(addr),
         Ok(Err(e)) => Err(e),
         Err(_) => Err(BusError::Thread(std::any::type_name::<A>().into())),
+    }
+}
+
+/// The ports of an actor that hears one topic and answers on another. Dropped in field
+/// order: the subscription's thread first, then the publisher, then their node.
+pub struct Ports<T: std::fmt::Debug + engram_bus::ZeroCopySend + Copy + 'static> {
+    /// What the actor hears.
+    pub subscription: Subscription,
+    /// Where it answers.
+    pub publisher: Publisher<T>,
+    /// The node both belong to.
+    pub bus: Bus,
+}
+
+impl<T: std::fmt::Debug + engram_bus::ZeroCopySend + Copy + 'static> Ports<T> {
+    /// Joins the bus as `node`, publishes `T` on `answers`, and subscribes `handle` to
+    /// the `P` samples of `hears` (in a thread of its own, as node `node-listen`).
+    pub fn open<P: Subscribable>(
+        node: &str,
+        answers: Topic,
+        hears: Topic,
+        handle: impl FnMut(&<P::Port as Receive>::Header, &<P::Port as Receive>::Payload) -> bool
+            + Send
+            + 'static,
+    ) -> Result<Ports<T>, BusError> {
+        let bus = Bus::join(node)?;
+        let publisher = bus.publisher::<T>(answers)?;
+        let subscription = engram_bus::subscribe::<P>(&format!("{node}-listen"), hears, handle)?;
+        Ok(Ports {
+            subscription,
+            publisher,
+            bus,
+        })
     }
 }
 

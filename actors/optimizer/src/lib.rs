@@ -14,9 +14,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
-use engram_actor_kit::{micros, Forward};
+use engram_actor_kit::{micros, Forward, Ports};
 use engram_bo::run::{Ending, Limits, Next, Order, Run, RunError, Status};
-use engram_bus::{Bus, BusError, Publisher, Subscription, Text, Topic, TrialRequest, TrialResult};
+use engram_bus::{BusError, Text, Topic, TrialRequest, TrialResult};
 use engram_events::{Evaluation, Event, RunStarted, TrialEvaluated};
 use engram_memory_actor::{Append, MemoryActor};
 use engram_store::StoreError;
@@ -146,9 +146,7 @@ pub struct OptimizerActor {
     memory: Addr<MemoryActor>,
     settings: OptimizerSettings,
     driving: Option<Driving>,
-    // Dropped in this order: the answers' thread, the publisher, its node.
-    _answers: Option<Subscription>,
-    requests: Option<(Publisher<TrialRequest>, Bus)>,
+    ports: Option<Ports<TrialRequest>>,
 }
 
 impl Actor for OptimizerActor {
@@ -223,7 +221,7 @@ impl OptimizerActor {
                 model_us,
             },
         );
-        let (publisher, _) = self.requests.as_ref().ok_or(DriveError::Gone)?;
+        let publisher = &self.ports.as_ref().ok_or(DriveError::Gone)?.publisher;
         if publisher.send(request)? == 0 {
             tracing::debug!(iteration, "no evaluator is listening yet");
         }
@@ -435,32 +433,23 @@ pub fn start(
     engram_actor_kit::start_with_ports(
         arbiter,
         move |ctx: &mut Context<OptimizerActor>| {
-            let bus = Bus::join("engram-optimizer")?;
-            let p = bus.publisher::<TrialRequest>(Topic::TrialRequest)?;
             // Only answers to this actor's requests reach its mailbox (several optimizers
             // share a process and the bus): the mailbox is never filled by others' answers.
             ctx.set_mailbox_capacity(MAILBOX_CAPACITY);
             let to_me = Forward::new(ctx.address(), "answer");
-            let sub = engram_bus::subscribe::<TrialResult>(
-                "engram-optimizer-answers",
+            Ports::open::<TrialResult>(
+                "engram-optimizer",
+                Topic::TrialRequest,
                 Topic::TrialResult,
                 move |_, r| r.request != me || to_me.send(Answer(*r)),
-            )?;
-            Ok((p, bus, sub))
+            )
         },
-        move |ports| {
-            let (answers, requests) = match ports {
-                Some((p, bus, sub)) => (Some(sub), Some((p, bus))),
-                None => (None, None),
-            };
-            OptimizerActor {
-                me,
-                memory,
-                settings,
-                driving: None,
-                _answers: answers,
-                requests,
-            }
+        move |ports| OptimizerActor {
+            me,
+            memory,
+            settings,
+            driving: None,
+            ports,
         },
     )
 }

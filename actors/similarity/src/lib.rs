@@ -13,9 +13,9 @@
 use std::ops::Range;
 
 use actix::prelude::*;
-use engram_actor_kit::Forward;
+use engram_actor_kit::{Forward, Ports};
 use engram_bus::payload::CloudHeader;
-use engram_bus::{Bus, BusError, NearestAnswer, Publisher, Subscription, Text, Topic};
+use engram_bus::{BusError, NearestAnswer, Text, Topic};
 use engram_events::{Event, ObjectSource};
 use engram_memory_actor::{Append, MemoryActor, Read};
 use engram_store::SemanticMemory;
@@ -38,8 +38,7 @@ pub struct SimilarityActor {
     bus_limit: registration::RateLimit,
     memory: Addr<MemoryActor>,
     // Dropped in this order: the clouds' thread, the publisher, its node.
-    _clouds: Option<Subscription>,
-    answers: Option<(Publisher<NearestAnswer>, Bus)>,
+    ports: Option<Ports<NearestAnswer>>,
 }
 
 impl Actor for SimilarityActor {
@@ -164,8 +163,8 @@ impl SimilarityActor {
     }
 
     fn answer(&self, a: NearestAnswer) {
-        if let Some((p, _)) = &self.answers {
-            if let Err(e) = p.send(a) {
+        if let Some(ports) = &self.ports {
+            if let Err(e) = ports.publisher.send(a) {
                 tracing::warn!("publishing the answer to frame {}: {e}", a.frame);
             }
         }
@@ -336,31 +335,23 @@ pub fn start(
             let Listen::Bus(limits) = listen else {
                 return Ok(None);
             };
-            let bus = Bus::join("engram-similarity")?;
-            let p = bus.publisher::<NearestAnswer>(Topic::SimilarityNearest)?;
             let to_me = Forward::new(ctx.address(), "cloud");
-            let sub = engram_bus::subscribe::<engram_bus::Clouds>(
-                "engram-similarity-clouds",
+            Ports::open::<engram_bus::Clouds>(
+                "engram-similarity",
+                Topic::SimilarityNearest,
                 Topic::VisionCloud,
                 move |header, points| to_me.send(from_bus(header, points, limits)),
-            )?;
-            Ok(Some((p, bus, sub)))
+            )
+            .map(Some)
         },
-        move |ports| {
-            let (clouds, answers) = match ports.flatten() {
-                Some((p, bus, sub)) => (Some(sub), Some((p, bus))),
-                None => (None, None),
-            };
-            SimilarityActor {
-                comparer,
-                bus_limit: registration::RateLimit::new(
-                    BUS_REGISTRATIONS_PER_MINUTE,
-                    std::time::Duration::from_secs(60),
-                ),
-                memory,
-                _clouds: clouds,
-                answers,
-            }
+        move |ports| SimilarityActor {
+            comparer,
+            bus_limit: registration::RateLimit::new(
+                BUS_REGISTRATIONS_PER_MINUTE,
+                std::time::Duration::from_secs(60),
+            ),
+            memory,
+            ports: ports.flatten(),
         },
     )
 }
