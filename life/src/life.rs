@@ -198,7 +198,9 @@ pub async fn live(
             };
             let started = config.plan.started(run, name, k, &step.arm, transferred);
             // Refuse a bad configuration before anything is recorded.
-            engram_bo::run::Run::resume(started.clone(), &[], Default::default())?;
+            // (The configuration alone: the design is drawn once, by the actor that drives.)
+            engram_bo::BoConfig::from_run_started(&started)
+                .map_err(engram_bo::run::RunError::from)?;
             actors
                 .append(vec![Event::RunStarted(started.clone())])
                 .await?;
