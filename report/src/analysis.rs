@@ -43,11 +43,16 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
-    /// The group the run is reported in, named as in the paper's Table III: `A` (cold),
-    /// `A_TL_C2` (3 points transferred from C2), `A_TL1_C2` (another count), with
-    /// ` [EI]` when the infill was not EQI.
+    /// The group the run is reported in. A run of a labelled arm: `A · arm` (and
+    /// `← C2`, the part its points came from); an unlabelled run (older logs), as in the
+    /// paper's Table III: `A` (cold), `A_TL_C2` (3 points transferred from C2),
+    /// `A_TL1_C2` (another count). ` [EI]` when the infill was not EQI.
     pub fn group(&self) -> String {
         let mut g = match (&self.transferred_from, self.transferred) {
+            _ if !self.arm.is_empty() => match &self.transferred_from {
+                Some(from) => format!("{} · {} ← {from}", self.object, self.arm),
+                None => format!("{} · {}", self.object, self.arm),
+            },
             (Some(from), 3) => format!("{}_TL_{from}", self.object),
             (Some(from), n) => format!("{}_TL{n}_{from}", self.object),
             (None, _) => self.object.clone(),
@@ -434,6 +439,35 @@ pub fn cost_rows(runs: &[RunRecord]) -> Vec<CostRow> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn labelled_runs_are_grouped_by_arm_not_by_count() {
+        let run = |arm: &str, from: Option<&str>, transferred| RunRecord {
+            run: 1,
+            object: "peg".into(),
+            infill: InfillKind::Eqi,
+            transferred_from: from.map(String::from),
+            transferred,
+            trials: Vec::new(),
+            final_scores: None,
+            budget: 80,
+            arm: arm.into(),
+            seed: 7,
+        };
+        // Two arms that both transfer 3 points are two groups.
+        assert_eq!(
+            run("transfer-3", Some("peg-xl"), 3).group(),
+            "peg · transfer-3 ← peg-xl"
+        );
+        assert_eq!(
+            run("farthest-3", Some("plate"), 3).group(),
+            "peg · farthest-3 ← plate"
+        );
+        assert_eq!(run("cold", None, 0).group(), "peg · cold");
+        // Unlabelled runs of older logs keep the paper's names.
+        assert_eq!(run("", Some("peg-xl"), 3).group(), "peg_TL_peg-xl");
+        assert_eq!(run("", None, 0).group(), "peg");
+    }
 
     #[test]
     fn quantiles_are_r_type_7() {

@@ -2,7 +2,9 @@
 //!
 //! [`analysis`] folds the events into runs and computes the paper's statistics (the
 //! running max of the third quartile per phase, Table III, trials to 90 %, costs);
-//! [`plot`] draws the figures (SVG and PNG); [`tables`] writes the markdown. Pure: the
+//! [`paired`] compares labelled arms with cold runs of the same seeds; [`transferred`]
+//! shows what the carried sets scored on the new part; [`plot`] draws the figures (SVG
+//! and PNG); [`tables`] writes the markdown. Pure: the
 //! caller reads the log and writes the files.
 #![deny(missing_docs)]
 
@@ -10,3 +12,4 @@ pub mod analysis;
 pub mod paired;
 pub mod plot;
 pub mod tables;
+pub mod transferred;

@@ -55,3 +55,27 @@ pub fn costs(rows: &[CostRow]) -> String {
     }
     t
 }
+
+/// What the transferred sets scored on the new part (see [`crate::transferred`]).
+pub fn transferred(rows: &[crate::transferred::TransferredRow]) -> String {
+    let mut md = String::from(
+        "| part | arm | runs | carried set k: mean score | carried mean | LHS mean | carried − LHS [95 % CI] | a carried set was the design's best |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let slots: Vec<String> = r.per_slot.iter().map(|v| format!("{v:.1}")).collect();
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:+.1} [{:+.1}, {:+.1}] | {:.0} % |\n",
+            r.part,
+            r.arm,
+            r.runs,
+            slots.join(" / "),
+            r.carried_mean,
+            r.lhs_mean,
+            r.diff,
+            r.diff_ci95.0,
+            r.diff_ci95.1,
+            100.0 * r.carried_best_share
+        ));
+    }
+    md
+}

@@ -86,22 +86,15 @@ fn write(out: &Path, name: &str, fig: &Figure) -> anyhow::Result<()> {
 /// The figures of a log, by file stem.
 pub fn figures(facts: &LogFacts) -> Vec<(String, Figure)> {
     let cold: Vec<&RunRecord> = facts.runs.iter().filter(|r| r.transferred == 0).collect();
-    let warm: Vec<&RunRecord> = facts.runs.iter().filter(|r| r.transferred > 0).collect();
     let mut figs = vec![(
         "curves_all".to_string(),
         curves(
             "Mean of max(Q3) of % success, all parts, cold start",
-            &[("all parts".into(), cold.clone())],
+            &[("all parts".into(), cold)],
         ),
     )];
-    if !warm.is_empty() {
-        figs.push((
-            "cold_vs_transfer".into(),
-            curves(
-                "Cold start vs transfer: mean of max(Q3) of % success",
-                &[("cold".into(), cold), ("transfer".into(), warm)],
-            ),
-        ));
+    if let Some(fig) = matched_arms(&facts.runs) {
+        figs.push(("arms_matched_parts".into(), fig));
     }
     let groups = analysis::groups(&facts.runs);
     let mut objects: Vec<&str> = Vec::new();
@@ -137,6 +130,60 @@ pub fn figures(facts: &LogFacts) -> Vec<(String, Figure)> {
         },
     ));
     figs
+}
+
+/// Arms compared on matched parts only, pooled: the parts that have cold runs and runs
+/// that carried points; an arm enters when it was run on every one of them (arms of
+/// fewer parts, such as a dose on one pair, are in the per-part figures). Logs without
+/// arm labels compare "cold" and "transfer" runs of those parts. `None` when no part has
+/// both.
+fn matched_arms(runs: &[RunRecord]) -> Option<Figure> {
+    use std::collections::{BTreeMap, BTreeSet};
+    let labelled = runs.iter().any(|r| !r.arm.is_empty());
+    let arm_of = |r: &RunRecord| -> String {
+        match (labelled, r.transferred) {
+            (true, _) => r.arm.clone(),
+            (false, 0) => BASELINE_ARM.into(),
+            (false, _) => "transfer".into(),
+        }
+    };
+    let mut parts_of: BTreeMap<String, BTreeSet<&str>> = BTreeMap::new();
+    for r in runs {
+        parts_of.entry(arm_of(r)).or_default().insert(&r.object);
+    }
+    let cold_parts = parts_of.get(BASELINE_ARM)?;
+    let matched: BTreeSet<&str> = parts_of
+        .iter()
+        .filter(|(arm, _)| arm.as_str() != BASELINE_ARM)
+        .flat_map(|(_, parts)| parts.intersection(cold_parts).copied())
+        .collect();
+    if matched.is_empty() {
+        return None;
+    }
+    let mut arms: Vec<(String, Vec<&RunRecord>)> = Vec::new();
+    for (arm, parts) in &parts_of {
+        if !matched.is_subset(parts) {
+            continue;
+        }
+        let rs: Vec<&RunRecord> = runs
+            .iter()
+            .filter(|r| arm_of(r) == *arm && matched.contains(r.object.as_str()))
+            .collect();
+        arms.push((arm.clone(), rs));
+    }
+    if arms.len() < 2 {
+        return None;
+    }
+    // Cold first, so it keeps its colour across logs.
+    arms.sort_by_key(|(arm, _)| arm != BASELINE_ARM);
+    let names: Vec<&str> = matched.into_iter().collect();
+    Some(curves(
+        &format!(
+            "Arms on the matched parts ({}): mean of max(Q3) of % success",
+            names.join(", ")
+        ),
+        &arms,
+    ))
 }
 
 /// The arm every other arm is compared with.
@@ -212,6 +259,15 @@ pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
     md.push_str("\n## Cost, and trials to 90 % of each run's own final max(Q3)\n\n");
     md.push_str(&tables::costs(&analysis::cost_rows(&facts.runs)));
     md.push_str(&paired_section(&facts.runs));
+    let carried = engram_report::transferred::rows(&facts.runs, 1);
+    if !carried.is_empty() {
+        md.push_str(
+            "\n## What the carried sets scored on the new part\n\n\
+             Per run: the mean score of its carried sets minus the mean of its own LHS points; \
+             bootstrap 95 % interval over runs.\n\n",
+        );
+        md.push_str(&tables::transferred(&carried));
+    }
     md.push_str("\n## Figures\n\n");
     for f in figure_names {
         md.push_str(&format!("![{f}]({f}.png) ([svg]({f}.svg))\n\n"));
@@ -252,8 +308,62 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
-    use super::{file_stem, paired_section};
+    use super::{file_stem, matched_arms, paired_section};
     use engram_report::analysis::{RunRecord, TrialPoint};
+    use engram_report::plot::Figure;
+
+    fn labelled(run: u64, object: &str, arm: &str, transferred: usize) -> RunRecord {
+        RunRecord {
+            run,
+            object: object.into(),
+            infill: engram_events::InfillKind::Eqi,
+            transferred_from: (transferred > 0).then(|| "src".into()),
+            transferred,
+            trials: Vec::new(),
+            final_scores: Some(vec![1.0]),
+            budget: 4,
+            arm: arm.into(),
+            seed: run,
+        }
+    }
+
+    #[test]
+    fn the_matched_figure_compares_arms_on_the_parts_they_share_with_cold() {
+        let series_labels = |fig: Figure| match fig {
+            Figure::Curves { title, panels } => (
+                title,
+                panels[0]
+                    .series
+                    .iter()
+                    .map(|s| s.label.clone())
+                    .collect::<Vec<_>>(),
+            ),
+            Figure::Boxes { .. } => panic!("not curves"),
+        };
+        // Cold on peg, peg-xl and plate; transfer-3 on peg and plate; a dose on peg only.
+        let runs = [
+            labelled(0, "peg", "cold", 0),
+            labelled(1, "peg-xl", "cold", 0),
+            labelled(2, "plate", "cold", 0),
+            labelled(3, "peg", "transfer-3", 3),
+            labelled(4, "plate", "transfer-3", 3),
+            labelled(5, "peg", "transfer-1", 1),
+        ];
+        let (title, labels) = series_labels(matched_arms(&runs).expect("a figure"));
+        assert!(title.contains("(peg, plate)"), "{title}");
+        // peg-xl's cold run is left out; the one-part dose is not pooled.
+        assert_eq!(labels, vec!["cold (2 runs)", "transfer-3 (2 runs)"]);
+        // An unlabelled log: cold vs transfer on the parts that have both.
+        let old = [
+            labelled(0, "peg", "", 0),
+            labelled(1, "peg-xl", "", 0),
+            labelled(2, "peg", "", 3),
+        ];
+        let (title, labels) = series_labels(matched_arms(&old).expect("a figure"));
+        assert!(title.contains("(peg)"), "{title}");
+        assert_eq!(labels, vec!["cold (1 runs)", "transfer (1 runs)"]);
+        assert!(matched_arms(&old[..2]).is_none(), "no transfer, no figure");
+    }
 
     #[test]
     fn the_paired_section_compares_labelled_arms_and_names_the_unpaired() {
