@@ -1,13 +1,18 @@
-//! Proposal latency: refit (MLE) + infill maximisation, d = 9, n evaluated points.
+//! Proposal latency as the model grows: d = 9, n evaluated points, one proposal and a
+//! batch of q = 4, each timed inside a run (so the model schedule's anchor fits are
+//! amortised as in a real run: the window holds the proposals of n … n + W).
 //!
-//! `cargo bench -p engram-bo --bench bo`. Prints medians over seeds.
+//! `cargo bench -p engram-bo --bench bo` (sizes: `ENGRAM_BENCH_N=18,80,500`; seeds:
+//! `ENGRAM_BENCH_SEEDS=3`). Prints, per n, the median and the mean over the window of
+//! every seed, for Engram's default engine and for the paper's (`--paper-compat`: a full
+//! maximum-likelihood fit on every point at every proposal, CMA-ES with 2 000
+//! evaluations from the best point).
 
 use std::time::{Duration, Instant};
 
-use engram_bo::gp::{Gp, GpSettings};
 use engram_bo::rng::Rng;
 use engram_bo::{BoConfig, Evaluation, Optimizer};
-use engram_events::Budget;
+use engram_events::{Budget, InfillKind, Phase, RunId, TrialEvaluated};
 
 /// A 9-D success rate: a smooth bump, observed as % of 15 Bernoulli trials.
 fn success_rate(x: &[f64], rng: &mut Rng) -> f64 {
@@ -17,55 +22,113 @@ fn success_rate(x: &[f64], rng: &mut Rng) -> f64 {
     (0..15).filter(|_| rng.uniform() < p).count() as f64 * 100.0 / 15.0
 }
 
-fn median(mut v: Vec<Duration>) -> f64 {
+/// Proposals timed per seed and size.
+const WINDOW: u32 = 8;
+const INIT: u32 = 18;
+
+/// A run with `n` trials already told (replayed from synthetic events, so that large n
+/// costs no proposals), ready to propose.
+fn run_at(n: u32, seed: u64, paper: bool) -> Optimizer {
+    let builder = BoConfig::builder(9)
+        .budget(Budget {
+            init: INIT,
+            infill: n + 4 * WINDOW,
+            final_evals: 0,
+        })
+        .seed(seed);
+    let builder = if paper {
+        builder.infill(InfillKind::EqiPaperCompat)
+    } else {
+        builder
+    };
+    let config = builder.build().expect("a valid bench configuration");
+    let mut opt = Optimizer::new(config);
+    let mut rng = Rng::new(seed + 100);
+    for iteration in 0..n {
+        let unit: Vec<f64> = (0..9).map(|_| rng.uniform()).collect();
+        let score = success_rate(&unit, &mut rng);
+        let trial = TrialEvaluated {
+            run: seed as RunId,
+            iteration,
+            phase: if iteration < INIT {
+                Phase::Init
+            } else {
+                Phase::Infill
+            },
+            params: unit.clone(),
+            unit_params: unit,
+            score: Some(score),
+            attempts: 0,
+            successes: 0,
+            wall_time_us: 0,
+            failure: None,
+        };
+        opt.replay(&trial).expect("a synthetic trial replays");
+    }
+    opt
+}
+
+/// Times `WINDOW` proposals (or batches of `q`) told as they come; per-proposal times.
+fn window(mut opt: Optimizer, q: usize, seed: u64) -> Vec<Duration> {
+    let mut rng = Rng::new(seed + 200);
+    let mut times = Vec::new();
+    for _ in 0..WINDOW {
+        let t = Instant::now();
+        let batch = opt.ask_batch(q).expect("proposals");
+        times.push(t.elapsed() / q as u32);
+        for p in batch {
+            let score = success_rate(&p.unit, &mut rng);
+            opt.tell(p.iteration, &Evaluation::score(score))
+                .expect("tell");
+        }
+    }
+    times
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+fn summary(mut v: Vec<Duration>) -> String {
     v.sort();
-    v[v.len() / 2].as_secs_f64() * 1e3
+    let mean = v.iter().sum::<Duration>() / v.len() as u32;
+    format!("{:8.2} {:8.2}", ms(v[v.len() / 2]), ms(mean))
 }
 
 fn main() {
-    println!("proposal latency (refit by MLE + EQI maximisation by CMA-ES), d = 9, 9 seeds");
     let sizes: Vec<u32> = std::env::var("ENGRAM_BENCH_N")
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
-        .unwrap_or_else(|| vec![18, 30, 50, 80]);
+        .unwrap_or_else(|| vec![18, 50, 80, 160, 320, 500, 1000]);
+    let seeds: u64 = std::env::var("ENGRAM_BENCH_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    println!(
+        "ms per proposal, d = 9, window of {WINDOW} proposals after n told points, {seeds} seeds"
+    );
+    println!(
+        "{:>6} | {:>17} | {:>17} | {:>17}",
+        "n", "default q=1", "default q=4", "paper engine q=1"
+    );
+    let cols = format!("{:>8} {:>8}", "median", "mean");
+    println!("{:>6} | {cols} | {cols} | {cols}", "");
     for n in sizes {
-        let mut proposals = Vec::new();
-        let mut fits = Vec::new();
-        for seed in 0..9 {
-            let config = BoConfig::builder(9)
-                .budget(Budget {
-                    init: n,
-                    infill: 1,
-                    final_evals: 0,
-                })
-                .seed(seed)
-                .build()
-                .unwrap();
-            let mut opt = Optimizer::new(config);
-            let mut rng = Rng::new(seed + 100);
-            for _ in 0..n {
-                let p = opt.ask().unwrap().unwrap();
-                let score = success_rate(&p.unit, &mut rng);
-                opt.tell(p.iteration, &Evaluation::score(score)).unwrap();
+        let mut one = Vec::new();
+        let mut four = Vec::new();
+        let mut paper = Vec::new();
+        for seed in 0..seeds {
+            one.extend(window(run_at(n, seed, false), 1, seed));
+            four.extend(window(run_at(n, seed, false), 4, seed));
+            if n <= 500 {
+                paper.extend(window(run_at(n, seed, true), 1, seed));
             }
-            let (x, y): (Vec<Vec<f64>>, Vec<f64>) = opt
-                .observations()
-                .iter()
-                .map(|o| (o.unit.clone(), -o.score.unwrap_or(0.0)))
-                .unzip();
-            let t = Instant::now();
-            std::hint::black_box(
-                Gp::fit(&x, &y, &GpSettings::default(), &mut Rng::new(seed)).unwrap(),
-            );
-            fits.push(t.elapsed());
-            let t = Instant::now();
-            std::hint::black_box(opt.ask().unwrap());
-            proposals.push(t.elapsed());
         }
-        println!(
-            "  n = {n:3}: proposal median {:7.2} ms, of which the MLE fit ~{:6.2} ms",
-            median(proposals),
-            median(fits)
-        );
+        let paper = if paper.is_empty() {
+            format!("{:>17}", "(skipped)")
+        } else {
+            summary(paper)
+        };
+        println!("{n:>6} | {} | {} | {paper}", summary(one), summary(four));
     }
 }

@@ -22,17 +22,37 @@ pub struct CmaesSettings {
     pub tol_fun: f64,
     /// Population of the first run (`None`: 4 + ⌊3 ln d⌋).
     pub popsize: Option<usize>,
+    /// Random candidates the optimiser screens by the criterion to choose the runs'
+    /// starting points (0: the first run starts at the best evaluated point and restarts
+    /// at uniform random points, as in the paper's mlrMBO + cmaesr).
+    pub screen: usize,
+}
+
+impl CmaesSettings {
+    /// The paper's maximiser: 2 000 evaluations, the first run at the best evaluated
+    /// point, restarts at random.
+    pub fn paper() -> CmaesSettings {
+        CmaesSettings {
+            evals_max: 2_000,
+            screen: 0,
+            ..CmaesSettings::default()
+        }
+    }
 }
 
 impl Default for CmaesSettings {
+    /// Engram's: 512 screened candidates choose the starts, 1 000 evaluations (no worse
+    /// than 2 000 on the paired ablation of `bench/peers.py`, README "Optimiser", at half
+    /// the cost).
     fn default() -> Self {
         CmaesSettings {
             sigma0: 0.25,
-            evals_max: 2_000,
+            evals_max: 1_000,
             restarts: 3,
             tol_x: 1e-6,
             tol_fun: 1e-9,
             popsize: None,
+            screen: 512,
         }
     }
 }
@@ -60,6 +80,28 @@ pub fn minimize(
     settings: &CmaesSettings,
     rng: &mut Rng,
 ) -> CmaesResult {
+    minimize_from(
+        f,
+        std::slice::from_ref(&x0.to_vec()),
+        lower,
+        upper,
+        settings,
+        rng,
+    )
+}
+
+/// [`minimize`] with a starting point per run: run `r` starts at `starts[r]` while there
+/// are any, then at uniform random points. `starts` must not be empty.
+pub fn minimize_from(
+    f: &mut dyn FnMut(&[Vec<f64>]) -> Vec<f64>,
+    starts: &[Vec<f64>],
+    lower: &[f64],
+    upper: &[f64],
+    settings: &CmaesSettings,
+    rng: &mut Rng,
+) -> CmaesResult {
+    assert!(!starts.is_empty(), "CMA-ES needs a starting point");
+    let x0 = &starts[0];
     let n = x0.len();
     let range: Vec<f64> = lower.iter().zip(upper).map(|(l, u)| u - l).collect();
     let clamp = |x: &[f64]| -> Vec<f64> {
@@ -82,8 +124,8 @@ pub fn minimize(
         if best.evals >= settings.evals_max {
             break;
         }
-        let start: Vec<f64> = if run == 0 {
-            clamp(x0)
+        let start: Vec<f64> = if let Some(s) = starts.get(run) {
+            clamp(s)
         } else {
             lower
                 .iter()

@@ -3,7 +3,8 @@
 use engram_events::{Budget, Direction, InfillKind, KernelKind, RunStarted};
 
 use super::cmaes::CmaesSettings;
-use super::gp::GpSettings;
+use super::gp::{GpSettings, HyperPrior};
+use super::schedule::ModelSchedule;
 
 /// How `ask` chooses the points of a batch while earlier ones are still pending.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,6 +58,9 @@ pub enum ConfigError {
     /// Parallel proposals = 0.
     #[error("parallel proposals must be at least 1")]
     Parallel,
+    /// An anchor growth ≤ 1 or not finite, or a model cap below 2 points.
+    #[error("model schedule {0:?}: anchor growth must be finite and > 1, the model cap ≥ 2")]
+    Schedule(ModelSchedule),
 }
 
 /// Everything that determines a run's proposals. Create with [`BoConfig::builder`].
@@ -74,6 +78,7 @@ pub struct BoConfig {
     pub(crate) transferred: Vec<Vec<f64>>,
     pub(crate) gp: GpSettings,
     pub(crate) cmaes: CmaesSettings,
+    pub(crate) schedule: ModelSchedule,
 }
 
 /// Builder of a [`BoConfig`]; defaults are the paper's settings.
@@ -105,6 +110,7 @@ impl BoConfig {
                 transferred: Vec::new(),
                 gp: GpSettings::default(),
                 cmaes: CmaesSettings::default(),
+                schedule: ModelSchedule::default(),
             },
         }
     }
@@ -177,9 +183,16 @@ impl BoConfigBuilder {
         self.config.seed = seed;
         self
     }
-    /// Infill criterion.
+    /// Infill criterion. [`InfillKind::EqiPaperCompat`] selects the paper's whole engine
+    /// (mlrMBO's EQI, a maximum-likelihood fit at every proposal on every point, CMA-ES
+    /// from the best evaluated point); later calls can still change its parts.
     pub fn infill(mut self, infill: InfillKind) -> Self {
         self.config.infill = infill;
+        if infill == InfillKind::EqiPaperCompat {
+            self.config.gp.prior = HyperPrior::Flat;
+            self.config.cmaes = CmaesSettings::paper();
+            self.config.schedule = ModelSchedule::every_proposal();
+        }
         self
     }
     /// EQI quantile level β ∈ (0, 1).
@@ -226,6 +239,11 @@ impl BoConfigBuilder {
     /// Infill-maximisation settings.
     pub fn cmaes(mut self, cmaes: CmaesSettings) -> Self {
         self.config.cmaes = cmaes;
+        self
+    }
+    /// When hyper-parameters are refitted and how many points the model keeps.
+    pub fn schedule(mut self, schedule: ModelSchedule) -> Self {
+        self.config.schedule = schedule;
         self
     }
 
@@ -275,6 +293,39 @@ impl BoConfigBuilder {
         if c.parallel == 0 {
             return Err(ConfigError::Parallel);
         }
+        let s = c.schedule;
+        if s.anchor_growth.is_some_and(|g| !(g.is_finite() && g > 1.0))
+            || s.local_max.is_some_and(|m| m < 2)
+        {
+            return Err(ConfigError::Schedule(s));
+        }
         Ok(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_compat_selects_the_papers_whole_engine_and_the_default_engrams() {
+        let paper = BoConfig::builder(9)
+            .infill(InfillKind::EqiPaperCompat)
+            .build()
+            .unwrap();
+        assert_eq!(paper.gp.prior, HyperPrior::Flat);
+        assert_eq!(paper.cmaes, CmaesSettings::paper());
+        assert_eq!(paper.schedule, ModelSchedule::every_proposal());
+        let engram = BoConfig::builder(9).build().unwrap();
+        assert_eq!(engram.gp.prior, HyperPrior::DimensionScaled);
+        assert_eq!(engram.cmaes.screen, 512);
+        assert_eq!(engram.schedule, ModelSchedule::default());
+        let bad = BoConfig::builder(9)
+            .schedule(ModelSchedule {
+                anchor_growth: Some(1.0),
+                ..ModelSchedule::default()
+            })
+            .build();
+        assert!(matches!(bad, Err(ConfigError::Schedule(_))));
     }
 }

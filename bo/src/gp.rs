@@ -62,6 +62,67 @@ pub struct GpSettings {
     pub starts: usize,
     /// L-BFGS iterations per start.
     pub iters_max: usize,
+    /// Prior on the hyper-parameters: flat is maximum likelihood (DiceKriging, the
+    /// paper), the others make the fit a maximum a posteriori.
+    pub prior: HyperPrior,
+}
+
+/// A prior over (θ, α) that turns the likelihood maximisation into a MAP fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HyperPrior {
+    /// No prior: maximum likelihood.
+    Flat,
+    /// Log-normal length-scales whose median grows with √d (Hvarfner et al. 2024, the
+    /// default of BoTorch since 0.12): θ ~ LogN(√2 + ½ ln d, 3); and a log-normal noise
+    /// share 1 − α ~ LogN(−4, 1) (BoTorch puts LogN(−4, 1) on the noise variance of
+    /// standardised outputs; with the variance profiled out the share is its analogue).
+    /// Keeps high-dimensional models simple unless the data insist.
+    DimensionScaled,
+}
+
+impl HyperPrior {
+    /// Where a fit starts first under this prior: its median (θ = exp(√2 + ½ ln d), α
+    /// with noise share e⁻⁴), clamped into the settings' bounds — with θ_max = 2 that is
+    /// θ = 0.9 θ_max for every d, long length-scales. `None` for the flat prior.
+    fn start(self, d: usize, settings: &GpSettings) -> Option<Hyper> {
+        match self {
+            HyperPrior::Flat => None,
+            HyperPrior::DimensionScaled => {
+                let theta = (std::f64::consts::SQRT_2 + 0.5 * (d as f64).ln())
+                    .exp()
+                    .clamp(settings.theta_min, 0.9 * settings.theta_max);
+                let alpha = (1.0 - (-4.0f64).exp()).clamp(settings.alpha_min, settings.alpha_max);
+                Some(Hyper {
+                    theta: vec![theta; d],
+                    alpha,
+                })
+            }
+        }
+    }
+
+    /// ln p(θ, α) up to a constant, with its gradient (∂/∂θ, ∂/∂α).
+    fn log_density(self, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
+        match self {
+            HyperPrior::Flat => (0.0, vec![0.0; hyper.theta.len()], 0.0),
+            HyperPrior::DimensionScaled => {
+                let d = hyper.theta.len() as f64;
+                let (loc, var) = (std::f64::consts::SQRT_2 + 0.5 * d.ln(), 3.0);
+                let mut lp = 0.0;
+                let mut g = Vec::with_capacity(hyper.theta.len());
+                for t in &hyper.theta {
+                    let z = t.ln() - loc;
+                    lp += -z * z / (2.0 * var) - t.ln();
+                    g.push((-z / var - 1.0) / t);
+                }
+                let share = (1.0 - hyper.alpha).max(1e-300);
+                let (n_loc, n_var) = (-4.0, 1.0);
+                let z = share.ln() - n_loc;
+                lp += -z * z / (2.0 * n_var) - share.ln();
+                let g_alpha = (z / n_var + 1.0) / share;
+                (lp, g, g_alpha)
+            }
+        }
+    }
 }
 
 impl Default for GpSettings {
@@ -75,6 +136,7 @@ impl Default for GpSettings {
             screened: 12,
             starts: 2,
             iters_max: 60,
+            prior: HyperPrior::DimensionScaled,
         }
     }
 }
@@ -300,70 +362,162 @@ pub fn profile_log_likelihood(
     likelihood_and_gradient(&pairs, &ys, kernel, hyper)
 }
 
+/// One likelihood maximisation's problem: the data's pairwise distances, the
+/// standardised values, and the smooth reparametrisation of the bounded (θ, α).
+struct Fitting<'a> {
+    pairs: Pairs,
+    ys: Vec<f64>,
+    d: usize,
+    settings: &'a GpSettings,
+}
+
+impl Fitting<'_> {
+    fn bounds(&self) -> (f64, f64, f64, f64) {
+        let s = self.settings;
+        (s.theta_min.ln(), s.theta_max.ln(), s.alpha_min, s.alpha_max)
+    }
+
+    fn decode(&self, eta: &[f64]) -> Hyper {
+        let (lt_lo, lt_hi, a_lo, a_hi) = self.bounds();
+        Hyper {
+            theta: eta[..self.d]
+                .iter()
+                .map(|e| (lt_lo + (lt_hi - lt_lo) * sigmoid(*e)).exp())
+                .collect(),
+            alpha: a_lo + (a_hi - a_lo) * sigmoid(eta[self.d]),
+        }
+    }
+
+    /// The free variables of `hyper`, clamped a little inside the bounds.
+    fn encode(&self, hyper: &Hyper) -> Vec<f64> {
+        let (lt_lo, lt_hi, a_lo, a_hi) = self.bounds();
+        let logit = |u: f64| {
+            let u = u.clamp(1e-6, 1.0 - 1e-6);
+            (u / (1.0 - u)).ln()
+        };
+        let mut eta: Vec<f64> = hyper
+            .theta
+            .iter()
+            .map(|t| logit((t.ln() - lt_lo) / (lt_hi - lt_lo)))
+            .collect();
+        eta.push(logit((hyper.alpha - a_lo) / (a_hi - a_lo)));
+        eta
+    }
+
+    /// Negative log posterior (log-likelihood + log-prior) and its gradient in η.
+    fn objective(&self, eta: &[f64]) -> Option<(f64, Vec<f64>)> {
+        let (lt_lo, lt_hi, a_lo, a_hi) = self.bounds();
+        let d = self.d;
+        let hyper = self.decode(eta);
+        let (ll, mut g_theta, mut g_alpha) =
+            likelihood_and_gradient(&self.pairs, &self.ys, self.settings.kernel, &hyper)?;
+        let (lp, gp_theta, gp_alpha) = self.settings.prior.log_density(&hyper);
+        g_theta.iter_mut().zip(&gp_theta).for_each(|(g, p)| *g += p);
+        g_alpha += gp_alpha;
+        let mut grad = Vec::with_capacity(d + 1);
+        for k in 0..d {
+            let s = sigmoid(eta[k]);
+            grad.push(-g_theta[k] * hyper.theta[k] * (lt_hi - lt_lo) * s * (1.0 - s));
+        }
+        let s = sigmoid(eta[d]);
+        grad.push(-g_alpha * (a_hi - a_lo) * s * (1.0 - s));
+        Some((-(ll + lp), grad))
+    }
+
+    /// Negative log posterior without the gradient (no inverse): for screening.
+    fn value(&self, eta: &[f64]) -> f64 {
+        let hyper = self.decode(eta);
+        factor(&self.pairs, &self.ys, self.settings.kernel, &hyper).map_or(f64::INFINITY, |f| {
+            -(f.log_likelihood + self.settings.prior.log_density(&hyper).0)
+        })
+    }
+
+    fn minimize_from(&self, eta0: &[f64], iters: usize) -> Option<lbfgs::Minimum> {
+        lbfgs::minimize(|eta| self.objective(eta), eta0, iters, 1e-5, 1e-8)
+    }
+}
+
 impl Gp {
-    /// Fits the hyper-parameters by maximum likelihood and conditions on the data.
+    /// Fits the hyper-parameters by maximising the likelihood (times the prior, if any)
+    /// from several starts, and conditions on the data.
     pub fn fit(
         x: &[Vec<f64>],
         y: &[f64],
         settings: &GpSettings,
         rng: &mut Rng,
     ) -> Result<Gp, GpError> {
-        let d = check(x, y)?;
-        let n = x.len();
-        let flat: Vec<f64> = x.iter().flatten().copied().collect();
-        let pairs = Pairs::new(&flat, n, d);
-        let (ys, _, _) = standardise(y);
-        let (lt_lo, lt_hi) = (settings.theta_min.ln(), settings.theta_max.ln());
-        let (a_lo, a_hi) = (settings.alpha_min, settings.alpha_max);
-        let decode = |eta: &[f64]| Hyper {
-            theta: eta[..d]
-                .iter()
-                .map(|e| (lt_lo + (lt_hi - lt_lo) * sigmoid(*e)).exp())
-                .collect(),
-            alpha: a_lo + (a_hi - a_lo) * sigmoid(eta[d]),
-        };
-        let objective = |eta: &[f64]| {
-            let hyper = decode(eta);
-            let (ll, g_theta, g_alpha) =
-                likelihood_and_gradient(&pairs, &ys, settings.kernel, &hyper)?;
-            let mut grad = Vec::with_capacity(d + 1);
-            for k in 0..d {
-                let s = sigmoid(eta[k]);
-                grad.push(-g_theta[k] * hyper.theta[k] * (lt_hi - lt_lo) * s * (1.0 - s));
-            }
-            let s = sigmoid(eta[d]);
-            grad.push(-g_alpha * (a_hi - a_lo) * s * (1.0 - s));
-            Some((-ll, grad))
-        };
-        // Screen candidate starts by the likelihood alone (no gradient, no inverse), then
-        // run L-BFGS from the best few. The first candidate has long length-scales
-        // (θ ≈ 0.5 on [0.01, 2]) and α = 0.75, which suits noisy high-dimensional data.
+        let fitting = Gp::fitting(x, y, settings)?;
+        let d = fitting.d;
+        // Screen candidate starts by the objective alone (no gradient, no inverse), then
+        // run L-BFGS from the best few. The first candidate is the prior's median, or
+        // without a prior long length-scales (θ ≈ 0.5 on [0.01, 2]) and α = 0.75, which
+        // suit noisy high-dimensional data.
         let mut candidates: Vec<Vec<f64>> = Vec::with_capacity(settings.screened.max(1));
-        let mut first = vec![1.1; d + 1];
-        first[d] = 1.1;
-        candidates.push(first);
+        candidates.push(match settings.prior.start(d, settings) {
+            Some(mode) => fitting.encode(&mode),
+            None => vec![1.1; d + 1],
+        });
         while candidates.len() < settings.screened.max(settings.starts).max(1) {
             candidates.push((0..=d).map(|_| 6.0 * rng.uniform() - 3.0).collect());
         }
         let mut screened: Vec<(f64, Vec<f64>)> = candidates
             .into_iter()
-            .map(|eta| {
-                let f = factor(&pairs, &ys, settings.kernel, &decode(&eta))
-                    .map_or(f64::INFINITY, |f| -f.log_likelihood);
-                (f, eta)
-            })
+            .map(|eta| (fitting.value(&eta), eta))
             .collect();
         screened.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut best: Option<lbfgs::Minimum> = None;
         for (_, eta0) in screened.iter().take(settings.starts.max(1)) {
-            if let Some(m) = lbfgs::minimize(objective, eta0, settings.iters_max, 1e-5, 1e-8) {
+            if let Some(m) = fitting.minimize_from(eta0, settings.iters_max) {
                 if best.as_ref().is_none_or(|b| m.f < b.f) {
                     best = Some(m);
                 }
             }
         }
         let best = best.ok_or(GpError::Singular)?;
-        Gp::with_hyper(x, y, settings.kernel, decode(&best.x))
+        Gp::with_hyper(x, y, settings.kernel, fitting.decode(&best.x))
+    }
+
+    /// Fits by one local maximisation of at most `iters` steps from `start` (a warm start
+    /// from an earlier fit), and conditions on the data. Falls back to `start` (clamped
+    /// into the bounds) where the search fails.
+    pub fn refine(
+        x: &[Vec<f64>],
+        y: &[f64],
+        settings: &GpSettings,
+        start: &Hyper,
+        iters: usize,
+    ) -> Result<Gp, GpError> {
+        let fitting = Gp::fitting(x, y, settings)?;
+        if start.theta.len() != fitting.d {
+            return Err(GpError::DimensionMismatch {
+                index: 0,
+                expected: fitting.d,
+                got: start.theta.len(),
+            });
+        }
+        let eta0 = fitting.encode(start);
+        let hyper = match fitting.minimize_from(&eta0, iters) {
+            Some(m) if m.f.is_finite() => fitting.decode(&m.x),
+            _ => fitting.decode(&eta0),
+        };
+        Gp::with_hyper(x, y, settings.kernel, hyper)
+    }
+
+    fn fitting<'a>(
+        x: &[Vec<f64>],
+        y: &[f64],
+        settings: &'a GpSettings,
+    ) -> Result<Fitting<'a>, GpError> {
+        let d = check(x, y)?;
+        let flat: Vec<f64> = x.iter().flatten().copied().collect();
+        let pairs = Pairs::new(&flat, x.len(), d);
+        let (ys, _, _) = standardise(y);
+        Ok(Fitting {
+            pairs,
+            ys,
+            d,
+            settings,
+        })
     }
 
     /// Conditions on the data with given hyper-parameters (no likelihood maximisation).

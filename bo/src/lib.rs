@@ -45,6 +45,7 @@ pub mod normal;
 pub mod optimizer;
 pub mod record;
 pub mod run;
+pub mod schedule;
 
 pub use config::{BatchStrategy, BoConfig, BoConfigBuilder, ConfigError};
 pub use engram_events::Evaluation;

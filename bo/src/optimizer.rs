@@ -13,6 +13,7 @@ use super::config::{BatchStrategy, BoConfig};
 use super::gp::{Gp, GpError};
 use super::lhs::maximin_lhs;
 use super::rng::{Purpose, Rng};
+use super::schedule::AnchorFit;
 
 /// What went wrong between the optimiser and its caller.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -92,6 +93,9 @@ pub struct Recommendation {
     pub predicted: Option<f64>,
 }
 
+/// A fitted model with the points (and minimisation values) it was conditioned on.
+type ModelOnPoints = (Gp, Vec<Vec<f64>>, Vec<f64>);
+
 /// One BO run as an ask/tell state machine.
 #[derive(Debug, Clone)]
 pub struct Optimizer {
@@ -103,6 +107,8 @@ pub struct Optimizer {
     recommendation: Option<Recommendation>,
     /// Display only: the best posterior mean of the model behind the latest proposal.
     latest_best_mean: Option<f64>,
+    /// Cache of the latest anchor fit (derived from the observations, never state).
+    anchor: Option<AnchorFit>,
 }
 
 impl Optimizer {
@@ -130,6 +136,7 @@ impl Optimizer {
             next_iteration: 0,
             recommendation: None,
             latest_best_mean: None,
+            anchor: None,
         }
     }
 
@@ -212,13 +219,76 @@ impl Optimizer {
         }
     }
 
-    /// Successful observations before the final phase, as (points, minimisation values).
-    fn model_data(&self) -> (Vec<Vec<f64>>, Vec<f64>) {
-        self.observations
+    /// Successful observations before the final phase, in iteration order, as
+    /// (iterations, points, minimisation values).
+    fn model_data(&self) -> (Vec<u32>, Vec<Vec<f64>>, Vec<f64>) {
+        let mut told: Vec<&Observation> = self
+            .observations
             .iter()
-            .filter(|o| o.phase != Phase::Final)
-            .filter_map(|o| o.score.map(|s| (o.unit.clone(), self.to_min(s))))
-            .unzip()
+            .filter(|o| o.phase != Phase::Final && o.score.is_some())
+            .collect();
+        told.sort_by_key(|o| o.iteration);
+        let mut out = (Vec::new(), Vec::new(), Vec::new());
+        for o in told {
+            out.0.push(o.iteration);
+            out.1.push(o.unit.clone());
+            out.2.push(self.to_min(o.score.unwrap_or_default()));
+        }
+        out
+    }
+
+    /// The model of the proposals on data `x`, `y` (iterations `its`), by the run's
+    /// schedule: a full fit, or a few steps from the anchor's fit; on the kept points.
+    /// Returns the model and the points it holds.
+    fn proposal_model(
+        &mut self,
+        its: &[u32],
+        x: &[Vec<f64>],
+        y: &[f64],
+        rng: &mut Rng,
+    ) -> Result<ModelOnPoints, GpError> {
+        let schedule = self.config.schedule;
+        let subset = |x: &[Vec<f64>], y: &[f64]| -> (Vec<Vec<f64>>, Vec<f64>) {
+            schedule
+                .keep(x, y)
+                .into_iter()
+                .map(|i| (x[i].clone(), y[i]))
+                .unzip()
+        };
+        let (kx, ky) = subset(x, y);
+        let Some(a) = schedule.anchor(x.len()) else {
+            let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
+            return Ok((gp, kx, ky));
+        };
+        let cached = self
+            .anchor
+            .as_ref()
+            .filter(|c| c.iterations == its[..a])
+            .map(|c| c.hyper.clone());
+        let hyper = match cached {
+            Some(h) => h,
+            None => {
+                let (px, py) = subset(&x[..a], &y[..a]);
+                let mut anchor_rng = Rng::stream(self.config.seed, Purpose::AnchorFit, a as u64);
+                match Gp::fit(&px, &py, &self.config.gp, &mut anchor_rng) {
+                    Ok(gp) => {
+                        self.anchor = Some(AnchorFit {
+                            iterations: its[..a].to_vec(),
+                            hyper: gp.hyper().clone(),
+                        });
+                        gp.hyper().clone()
+                    }
+                    // A degenerate prefix (constant scores, say): fit the data in full
+                    // rather than fall back to random points until the next anchor.
+                    Err(_) => {
+                        let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
+                        return Ok((gp, kx, ky));
+                    }
+                }
+            }
+        };
+        let gp = Gp::refine(&kx, &ky, &self.config.gp, &hyper, schedule.refine_iters)?;
+        Ok((gp, kx, ky))
     }
 
     /// The next point to evaluate, or `None` once the whole budget has been asked.
@@ -327,12 +397,19 @@ impl Optimizer {
     }
 
     fn final_model(&self) -> Result<Option<Gp>, BoError> {
-        let (x, y) = self.model_data();
+        let (_, x, y) = self.model_data();
         if x.len() < 2 {
             return Ok(None);
         }
+        let (kx, ky): (Vec<Vec<f64>>, Vec<f64>) = self
+            .config
+            .schedule
+            .keep(&x, &y)
+            .into_iter()
+            .map(|i| (x[i].clone(), y[i]))
+            .unzip();
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
-        Ok(Some(Gp::fit(&x, &y, &self.config.gp, &mut rng)?))
+        Ok(Some(Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?))
     }
 
     fn predict_at(&self, unit: &[f64]) -> Result<Option<f64>, BoError> {
@@ -348,9 +425,17 @@ impl Optimizer {
         if let Some(r) = &self.recommendation {
             return Ok(r.clone());
         }
-        let (x, y) = self.model_data();
+        let (_, x, y) = self.model_data();
         let rec = match self.final_model()? {
             Some(gp) => {
+                // Among the points the model holds (all of them up to the schedule's cap).
+                let x: Vec<Vec<f64>> = self
+                    .config
+                    .schedule
+                    .keep(&x, &y)
+                    .into_iter()
+                    .map(|i| x[i].clone())
+                    .collect();
                 let means = gp.predict_many(&x);
                 let (i, m) = means
                     .iter()
@@ -404,11 +489,39 @@ impl Optimizer {
         }
     }
 
+    /// Where the criterion's maximiser starts its runs: the best evaluated point alone
+    /// (the paper), or the best of `screen` uniform candidates and the evaluated points
+    /// ranked by the criterion, one per run.
+    fn acquisition_starts(
+        &self,
+        acquisition: &Acquisition,
+        best: Vec<f64>,
+        rng: &mut Rng,
+    ) -> Vec<Vec<f64>> {
+        let screen = self.config.cmaes.screen;
+        if screen == 0 {
+            return vec![best];
+        }
+        let d = self.config.dim;
+        let mut candidates: Vec<Vec<f64>> = (0..screen)
+            .map(|_| (0..d).map(|_| rng.uniform()).collect())
+            .collect();
+        candidates.push(best);
+        let values = acquisition.rank_many(&candidates);
+        let mut order: Vec<usize> = (0..candidates.len()).collect();
+        order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
+        order
+            .into_iter()
+            .take(self.config.cmaes.restarts + 1)
+            .map(|i| candidates[i].clone())
+            .collect()
+    }
+
     /// Fits the model, adds pending points by the batch strategy, maximises the
     /// criterion by CMA-ES starting from the best point so far.
-    fn infill_point(&self, it: u32) -> Result<(Vec<f64>, Option<f64>), BoError> {
+    fn infill_point(&mut self, it: u32) -> Result<(Vec<f64>, Option<f64>), BoError> {
         let mut rng = Rng::stream(self.config.seed, Purpose::Proposal, u64::from(it));
-        let (mut x, mut y) = self.model_data();
+        let (its, x, y) = self.model_data();
         let d = self.config.dim;
         if x.len() < 2 {
             return Ok(((0..d).map(|_| rng.uniform()).collect(), None));
@@ -419,8 +532,8 @@ impl Optimizer {
             .min_by(|a, b| a.1.total_cmp(b.1))
             .map(|(i, _)| x[i].clone())
             .unwrap_or_else(|| vec![0.5; d]);
-        let mut gp = match Gp::fit(&x, &y, &self.config.gp, &mut rng) {
-            Ok(gp) => gp,
+        let (mut gp, mut x, mut y) = match self.proposal_model(&its, &x, &y, &mut rng) {
+            Ok(model) => model,
             // No usable model (degenerate data): explore at random rather than stop.
             Err(_) => return Ok(((0..d).map(|_| rng.uniform()).collect(), None)),
         };
@@ -447,9 +560,10 @@ impl Optimizer {
         };
         let lower = vec![0.0; d];
         let upper = vec![1.0; d];
-        let result = cmaes::minimize(
+        let starts = self.acquisition_starts(&acquisition, best, &mut rng);
+        let result = cmaes::minimize_from(
             &mut objective,
-            &best,
+            &starts,
             &lower,
             &upper,
             &self.config.cmaes,

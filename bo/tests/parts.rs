@@ -101,6 +101,7 @@ fn cmaes_solves_10d_rosenbrock() {
         tol_x: 1e-12,
         tol_fun: 1e-14,
         popsize: None,
+        screen: 0,
     };
     let mut f = |pop: &[Vec<f64>]| pop.iter().map(|x| rosenbrock(x)).collect::<Vec<_>>();
     let result = minimize(

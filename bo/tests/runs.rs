@@ -1,6 +1,7 @@
 //! Whole runs: quality on a noisy benchmark, determinism, resume, batches, failures.
 
 use engram_bo::rng::Rng;
+use engram_bo::schedule::ModelSchedule;
 use engram_bo::{BatchStrategy, BoConfig, BoError, Evaluation, Optimizer, Proposal};
 use engram_events::{Budget, Direction, InfillKind, Phase, TrialEvaluated};
 
@@ -27,6 +28,10 @@ fn run_to_end(
 }
 
 fn branin_config(seed: u64) -> BoConfig {
+    branin_config_with(seed, ModelSchedule::default())
+}
+
+fn branin_config_with(seed: u64, schedule: ModelSchedule) -> BoConfig {
     BoConfig::builder(2)
         .budget(Budget {
             init: 10,
@@ -35,6 +40,7 @@ fn branin_config(seed: u64) -> BoConfig {
         })
         .direction(Direction::Minimize)
         .seed(seed)
+        .schedule(schedule)
         .build()
         .unwrap()
 }
@@ -75,40 +81,56 @@ fn as_trial(run: u64, p: &Proposal, score: Option<f64>) -> TrialEvaluated {
 
 #[test]
 fn resuming_after_a_kill_gives_the_uninterrupted_sequence() {
-    let f = |u: &[f64]| branin(u);
-    let mut reference = Vec::new();
-    run_to_end(
-        &mut Optimizer::new(branin_config(9)),
-        &mut Rng::new(1),
-        f,
-        &mut reference,
-    );
+    // The default schedule (anchor fits cached between anchors) and one whose model
+    // keeps only the 12 points nearest the incumbent: a resumed run recomputes the
+    // anchor it warm-starts from, so the kills below fall before, on and between anchors
+    // (8, 10, 13, 17, 22, 28, 35).
+    let capped = |seed| {
+        branin_config_with(
+            seed,
+            ModelSchedule {
+                local_max: Some(12),
+                ..ModelSchedule::default()
+            },
+        )
+    };
+    let configs: [&dyn Fn(u64) -> BoConfig; 2] = [&branin_config, &capped];
+    for config in configs {
+        let f = |u: &[f64]| branin(u);
+        let mut reference = Vec::new();
+        run_to_end(
+            &mut Optimizer::new(config(9)),
+            &mut Rng::new(1),
+            f,
+            &mut reference,
+        );
 
-    for kill_at in [3usize, 10, 17, 35, 37] {
-        let mut noise = Rng::new(1);
-        let mut opt = Optimizer::new(branin_config(9));
-        let mut recorded = Vec::new();
-        for _ in 0..kill_at {
-            let p = opt.ask().unwrap().unwrap();
-            let y = f(&p.unit) + noise.normal();
-            opt.tell(p.iteration, &Evaluation::score(y)).unwrap();
-            recorded.push(as_trial(0, &p, Some(y)));
-        }
-        // A proposal asked but never evaluated dies with the process.
-        let _lost = opt.ask().unwrap();
-        drop(opt);
-        let mut resumed = Optimizer::resume(branin_config(9), &recorded).unwrap();
-        assert_eq!(resumed.next_iteration() as usize, kill_at);
-        let mut rest = Vec::new();
-        run_to_end(&mut resumed, &mut noise, f, &mut rest);
-        let all: Vec<&Proposal> = reference[..kill_at].iter().chain(&rest).collect();
-        assert_eq!(all.len(), reference.len());
-        for (a, b) in all.iter().zip(&reference) {
-            assert_eq!(
-                **a, *b,
-                "kill at {kill_at}: iteration {} differs",
-                b.iteration
-            );
+        for kill_at in [3usize, 10, 12, 14, 17, 23, 29, 35, 37] {
+            let mut noise = Rng::new(1);
+            let mut opt = Optimizer::new(config(9));
+            let mut recorded = Vec::new();
+            for _ in 0..kill_at {
+                let p = opt.ask().unwrap().unwrap();
+                let y = f(&p.unit) + noise.normal();
+                opt.tell(p.iteration, &Evaluation::score(y)).unwrap();
+                recorded.push(as_trial(0, &p, Some(y)));
+            }
+            // A proposal asked but never evaluated dies with the process.
+            let _lost = opt.ask().unwrap();
+            drop(opt);
+            let mut resumed = Optimizer::resume(config(9), &recorded).unwrap();
+            assert_eq!(resumed.next_iteration() as usize, kill_at);
+            let mut rest = Vec::new();
+            run_to_end(&mut resumed, &mut noise, f, &mut rest);
+            let all: Vec<&Proposal> = reference[..kill_at].iter().chain(&rest).collect();
+            assert_eq!(all.len(), reference.len());
+            for (a, b) in all.iter().zip(&reference) {
+                assert_eq!(
+                    **a, *b,
+                    "kill at {kill_at}: iteration {} differs",
+                    b.iteration
+                );
+            }
         }
     }
 }

@@ -27,6 +27,8 @@ pub enum Purpose {
     Heap,
     /// Random parameter sets of a negative control arm (index 0).
     RandomControl,
+    /// The full hyper-parameter fit at an anchor of the model schedule (index = its size).
+    AnchorFit,
 }
 
 impl Purpose {
@@ -38,6 +40,7 @@ impl Purpose {
             Purpose::FinalModel => u64::from_be_bytes(*b"p:finalm"),
             Purpose::Heap => u64::from_be_bytes(*b"p:heaps_"),
             Purpose::RandomControl => u64::from_be_bytes(*b"p:random"),
+            Purpose::AnchorFit => u64::from_be_bytes(*b"p:anchor"),
         }
     }
 }

@@ -40,7 +40,10 @@ pub struct Args {
     /// Acquisition function.
     #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
     infill: InfillArg,
-    /// EQI as mlrMBO computes it (τ for τ², nugget in s), for comparison with the paper.
+    /// The paper's engine, for comparison: mlrMBO's EQI (τ for τ², nugget in s), a plain
+    /// maximum-likelihood fit on every point at every proposal, CMA-ES from the best
+    /// evaluated point. The default engine adds priors on the GP's hyper-parameters,
+    /// screened starts for CMA-ES and warm-started refits (README: "Optimiser").
     #[arg(long)]
     paper_compat: bool,
     /// Kernel of the surrogate.

@@ -1,0 +1,456 @@
+#!/usr/bin/env python3
+"""Engram's optimiser side by side with the established BO libraries, on the same work.
+
+    python3 bench/peers.py [--noise 0.05] [--seeds 10] [--methods engram,botorch,...] [--jobs 1]
+
+First run: makes the venv target/bench-venv and installs the pinned peers into it (about
+6 GB with torch, ~1–2 min here). Every run of (function, noise, method, seed) appends one
+JSON line to target/bench-peers/results.jsonl and is skipped when already there, so an
+interrupted benchmark resumes; `--table` only prints the tables of what is stored.
+
+Protocol, the same for every method: minimise a function of the unit cube at the paper's
+budget (18 initial points by the method's own design, then 50 proposals; the 12 final
+evaluations of the paper only re-score the recommendation, so they are not spent here);
+Gaussian noise of sd = NOISE × (the function's range over the box) on every observation,
+except `success9`, a binomial success rate over 15 trials like a grasp score, whose noise
+is its own; the regret is the TRUE value at the method's recommendation minus the true
+minimum. Recommendation: the evaluated point with the best posterior mean under the
+method's final model, where it has one (Engram, BoTorch, scikit-optimize, bayes_opt);
+Optuna and random search recommend their best observation. Time: CPU seconds per proposal
+(process time of the method's own process, model fit and acquisition included: the
+peers' median over their proposals, Engram's whole process over its 50 proposals), one
+thread per method (torch and the BLAS libraries are limited to one).
+"""
+import argparse
+import functools
+import gzip
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+import zlib
+from concurrent.futures import ProcessPoolExecutor
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VENV = os.path.join(ROOT, "target", "bench-venv")
+OUT = os.path.join(ROOT, "target", "bench-peers")
+PINS = ["bayesian-optimization==3.4.0", "scikit-optimize==0.10.2", "optuna==5.1.0", "botorch==0.18.1",
+        "greenlet==3.5.6"]
+N_INIT, N_INFILL = 18, 50
+# Which build of Engram a row came from (the commit, "+dirty" with local changes).
+ENGINE = (subprocess.run(["git", "-C", ROOT, "describe", "--always", "--dirty=+dirty"], capture_output=True,
+                         text=True).stdout.strip() or "unknown")
+PINS_BY_NAME = {"bayes_opt": PINS[0], "skopt": PINS[1], "optuna": PINS[2], "botorch": PINS[3]}
+METHODS = ["engram", "engram-paper", "botorch", "bayes_opt", "skopt", "optuna", "random"]
+
+
+def ensure_venv():
+    python = os.path.join(VENV, "bin", "python")
+    stamp = os.path.join(VENV, "pins.txt")
+    if not os.path.exists(python):
+        subprocess.run([sys.executable, "-m", "venv", VENV], check=True)
+    if not os.path.exists(stamp) or open(stamp).read() != "\n".join(PINS):
+        subprocess.run([python, "-m", "pip", "install", "-q", *PINS], check=True)
+        open(stamp, "w").write("\n".join(PINS))
+    return python
+
+
+# ---------------------------------------------------------------- the functions (minimised)
+def branin(u):
+    x, y = -5 + 15 * u[0], 15 * u[1]
+    b, c = 5.1 / (4 * math.pi ** 2), 5 / math.pi
+    return (y - b * x * x + c * x - 6) ** 2 + 10 * (1 - 1 / (8 * math.pi)) * math.cos(x) + 10
+
+
+H3A = [[3.0, 10, 30], [0.1, 10, 35], [3.0, 10, 30], [0.1, 10, 35]]
+H3P = [[0.3689, 0.1170, 0.2673], [0.4699, 0.4387, 0.7470], [0.1091, 0.8732, 0.5547], [0.03815, 0.5743, 0.8828]]
+H6A = [[10, 3, 17, 3.5, 1.7, 8], [0.05, 10, 17, 0.1, 8, 14], [3, 3.5, 1.7, 10, 17, 8], [17, 8, 0.05, 10, 0.1, 14]]
+H6P = [[0.1312, 0.1696, 0.5569, 0.0124, 0.8283, 0.5886], [0.2329, 0.4135, 0.8307, 0.3736, 0.1004, 0.9991],
+       [0.2348, 0.1451, 0.3522, 0.2883, 0.3047, 0.6650], [0.4047, 0.8828, 0.8732, 0.5743, 0.1091, 0.0381]]
+HALPHA = [1.0, 1.2, 3.0, 3.2]
+
+
+def hartmann(a, p):
+    return lambda x: -sum(HALPHA[i] * math.exp(-sum(a[i][j] * (x[j] - p[i][j]) ** 2 for j in range(len(x))))
+                          for i in range(4))
+
+
+def styblinski_tang(u):
+    x = [-5 + 10 * v for v in u]
+    return 0.5 * sum(v ** 4 - 16 * v ** 2 + 5 * v for v in x)
+
+
+def ackley(u):
+    x = [-32.768 + 65.536 * v for v in u]
+    d = len(x)
+    return (-20 * math.exp(-0.2 * math.sqrt(sum(v * v for v in x) / d))
+            - math.exp(sum(math.cos(2 * math.pi * v) for v in x) / d) + 20 + math.e)
+
+
+def levy(u):
+    w = [1 + (-10 + 20 * v - 1) / 4 for v in u]
+    s = math.sin(math.pi * w[0]) ** 2 + (w[-1] - 1) ** 2 * (1 + math.sin(2 * math.pi * w[-1]) ** 2)
+    s += sum((v - 1) ** 2 * (1 + 10 * math.sin(math.pi * v + 1) ** 2) for v in w[:-1])
+    return s
+
+
+S9C = [0.30, 0.72, 0.55, 0.20, 0.81, 0.45, 0.62, 0.50, 0.35]
+S9W = [8.0, 6.0, 4.0, 3.0, 2.0, 1.0, 0.5, 0.25, 0.1]
+
+
+def success9_p(x):
+    d = sum(S9W[k] * (x[k] - S9C[k]) ** 2 for k in range(9))
+    return 0.95 * math.exp(-(d + 0.3 * (x[0] - S9C[0]) * (x[1] - S9C[1])))
+
+
+# name -> (dim, f (true, minimised), f_min, range over the box for the noise, binomial?)
+# Ranges: max − min of the function over 20 000 uniform points (seed 0) and its minimum.
+FUNCTIONS = {
+    "branin2": (2, branin, 0.397887357729738, None, False),
+    "hartmann3": (3, hartmann(H3A, H3P), -3.86278214782076, None, False),
+    "styblinski4": (4, styblinski_tang, -39.16616570377142 * 4, None, False),
+    "ackley5": (5, ackley, 0.0, None, False),
+    "hartmann6": (6, hartmann(H6A, H6P), -3.32236801141551, None, False),
+    "levy8": (8, levy, 0.0, None, False),
+    "success9": (9, lambda x: -success9_p(x), -0.95, None, True),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def function_range(name):
+    import random
+    dim, f, fmin, _, _ = FUNCTIONS[name]
+    r = random.Random(0)
+    vals = [f([r.random() for _ in range(dim)]) for _ in range(20000)]
+    return max(vals) - min(min(vals), fmin)
+
+
+class Problem:
+    """One noisy problem: evaluates with a noise stream private to (function, noise, seed)."""
+
+    def __init__(self, name, noise, seed):
+        import random
+        self.name, self.noise = name, noise
+        self.dim, self.f, self.fmin, _, self.binomial = FUNCTIONS[name]
+        self.sd = 0.0 if self.binomial else noise * function_range(name)
+        self.rng = random.Random(zlib.crc32(f"{name}/{noise:.6f}/{seed}".encode()))
+
+    def observe(self, x):
+        x = [min(1.0, max(0.0, float(v))) for v in x]
+        if self.binomial:
+            p = -self.f(x)
+            return -sum(self.rng.random() < p for _ in range(15)) / 15
+        return self.f(x) + self.rng.gauss(0, self.sd)
+
+    def regret(self, x):
+        return self.f([min(1.0, max(0.0, float(v))) for v in x]) - self.fmin
+
+
+# ---------------------------------------------------------------- the methods
+ENGRAM_EXE = os.path.join(ROOT, "target", "release", "examples", "ask_tell")
+
+
+def run_engram(problem, seed, variant):
+    exe = os.environ.get("ENGRAM_ASK_TELL", ENGRAM_EXE)
+    p = subprocess.Popen([exe, str(problem.dim), str(seed), variant], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True, bufsize=1)
+    while True:
+        line = p.stdout.readline().split()
+        if not line:
+            raise RuntimeError(f"engram exited early: {p.wait()}")
+        x = [float(v) for v in line[1:]]
+        if line[0] == "rec":
+            p.stdout.close()
+            p.stdin.close()
+            # CPU time of the whole process (design, 50 proposals, the final model), per
+            # proposal: comparable with the peers' process time.
+            _, status, usage = os.wait4(p.pid, 0)
+            p.returncode = os.waitstatus_to_exitcode(status)
+            return x, (usage.ru_utime + usage.ru_stime) / N_INFILL
+        p.stdin.write(f"{problem.observe(x)!r}\n")
+        p.stdin.flush()
+
+
+def run_random(problem, seed):
+    import random
+    r = random.Random(seed)
+    best = None
+    for _ in range(N_INIT + N_INFILL):
+        x = [r.random() for _ in range(problem.dim)]
+        y = problem.observe(x)
+        if best is None or y < best[0]:
+            best = (y, x)
+    return best[1], 0.0
+
+
+def run_skopt(problem, seed):
+    import numpy as np
+    from skopt import Optimizer
+    from skopt.utils import cook_estimator
+    space = [(0.0, 1.0)] * problem.dim
+    est = cook_estimator("GP", space=space, random_state=seed, noise="gaussian")
+    opt = Optimizer(space, base_estimator=est, n_initial_points=N_INIT, initial_point_generator="lhs",
+                    acq_func="EI", random_state=seed)
+    cpu = []
+    for i in range(N_INIT + N_INFILL):
+        t = time.process_time()
+        x = opt.ask()
+        y = problem.observe(x)
+        opt.tell(x, y)  # skopt refits its model here
+        if i >= N_INIT - 1:
+            cpu.append(time.process_time() - t)
+    xs = np.array(opt.Xi)
+    mean = opt.models[-1].predict(opt.space.transform(xs.tolist()))
+    return list(xs[int(np.argmin(mean))]), statistics.median(cpu)
+
+
+def run_bayes_opt(problem, seed):
+    import numpy as np
+    from bayes_opt import BayesianOptimization
+    bounds = {f"x{k}": (0.0, 1.0) for k in range(problem.dim)}
+    opt = BayesianOptimization(f=None, pbounds=bounds, random_state=seed, verbose=0,
+                               allow_duplicate_points=True)
+    r = np.random.RandomState(seed)
+    cpu = []
+    for i in range(N_INIT + N_INFILL):
+        t = time.process_time()
+        if i < N_INIT:
+            params = {k: float(r.uniform()) for k in bounds}
+        else:
+            params = opt.suggest()
+            cpu.append(time.process_time() - t)
+        x = [params[f"x{k}"] for k in range(problem.dim)]
+        t = time.process_time()
+        opt.register(params=params, target=-problem.observe(x))
+        if i >= N_INIT:
+            cpu[-1] += time.process_time() - t
+    xs = opt.space.params
+    mean = opt.predict([dict(zip(opt.space.keys, row)) for row in xs], fit_gp=True)
+    return list(xs[int(np.argmax(mean))]), statistics.median(cpu)
+
+
+def run_optuna(problem, seed):
+    import optuna
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    sampler = optuna.samplers.GPSampler(seed=seed, n_startup_trials=N_INIT)
+    study = optuna.create_study(sampler=sampler)
+    cpu = []
+    for i in range(N_INIT + N_INFILL):
+        t = time.process_time()
+        trial = study.ask()
+        x = [trial.suggest_float(f"x{k}", 0.0, 1.0) for k in range(problem.dim)]
+        study.tell(trial, problem.observe(x))
+        if i >= N_INIT:
+            cpu.append(time.process_time() - t)
+    best = study.best_trial.params
+    return [best[f"x{k}"] for k in range(problem.dim)], statistics.median(cpu)
+
+
+def run_botorch(problem, seed):
+    import torch
+    from botorch.acquisition.logei import qLogNoisyExpectedImprovement
+    from botorch.fit import fit_gpytorch_mll
+    from botorch.models import SingleTaskGP
+    from botorch.models.transforms import Standardize
+    from botorch.optim import optimize_acqf
+    from botorch.utils.sampling import draw_sobol_samples
+    from gpytorch.mlls import ExactMarginalLogLikelihood
+    torch.manual_seed(seed)
+    dtype = torch.double
+    bounds = torch.stack([torch.zeros(problem.dim, dtype=dtype), torch.ones(problem.dim, dtype=dtype)])
+    X = draw_sobol_samples(bounds, n=N_INIT, q=1, seed=seed).squeeze(1)
+    Y = torch.tensor([[-problem.observe(x.tolist())] for x in X], dtype=dtype)  # BoTorch maximises
+
+    def fit(X, Y):
+        model = SingleTaskGP(X, Y, outcome_transform=Standardize(m=1))
+        fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+        return model
+
+    cpu = []
+    for _ in range(N_INFILL):
+        t = time.process_time()
+        model = fit(X, Y)
+        acq = qLogNoisyExpectedImprovement(model, X_baseline=X, prune_baseline=True)
+        cand, _ = optimize_acqf(acq, bounds=bounds, q=1, num_restarts=10, raw_samples=512)
+        cpu.append(time.process_time() - t)
+        y = -problem.observe(cand[0].tolist())
+        X = torch.cat([X, cand])
+        Y = torch.cat([Y, torch.tensor([[y]], dtype=dtype)])
+    model = fit(X, Y)
+    with torch.no_grad():
+        mean = model.posterior(X).mean.squeeze(-1)
+    return X[int(torch.argmax(mean))].tolist(), statistics.median(cpu)
+
+
+def one(job):
+    """One run; a method that fails is recorded as such, and the benchmark goes on."""
+    try:
+        return run_one(job)
+    except Exception as e:  # noqa: BLE001 - any library's failure is a result to record
+        name, noise, method, seed = job
+        return {"function": name, "noise": noise, "method": method, "seed": seed, "regret": None,
+                "error": f"{type(e).__name__}: {e}", "engine": ENGINE}
+
+
+def run_one(job):
+    name, noise, method, seed = job
+    import warnings
+    warnings.filterwarnings("ignore")
+    try:
+        import torch
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    problem = Problem(name, noise, seed)
+    t = time.time()
+    if method == "engram":
+        x, cpu = run_engram(problem, seed, "default")
+    elif method == "engram-paper":
+        x, cpu = run_engram(problem, seed, "paper")
+    elif method.startswith("engram:"):  # an ablation: engram:KNOB;KNOB (see ask_tell.rs)
+        x, cpu = run_engram(problem, seed, method.split(":", 1)[1].replace(";", ","))
+    else:
+        x, cpu = globals()["run_" + method](problem, seed)
+    return {"function": name, "noise": noise, "method": method, "seed": seed,
+            "regret": problem.regret(x), "cpu_per_proposal": cpu, "wall": time.time() - t,
+            "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method, "")}
+
+
+def regrets(rows, name, noise, method):
+    noise = 0.0 if FUNCTIONS[name][4] else noise
+    return [x["regret"] for x in rows if x["function"] == name and x["method"] == method and x["noise"] == noise]
+
+
+def versus_best_peer(rows, name, noise, methods):
+    """Engram's median regret over the best peer's (below 1: Engram ahead), with a two-sided
+    Mann-Whitney p-value (the runs of two methods share seeds, not trajectories)."""
+    mine = regrets(rows, name, noise, "engram")
+    peers = [(statistics.median(r), m) for m in methods if not m.startswith("engram") and m != "random"
+             for r in [regrets(rows, name, noise, m)] if len(r) >= 3]
+    if len(mine) < 3 or not peers:
+        return "–"
+    best, who = min(peers)
+    try:
+        from scipy.stats import mannwhitneyu
+        p = f"{mannwhitneyu(mine, regrets(rows, name, noise, who)).pvalue:.2f}"
+    except ImportError:
+        p = "n/a"
+    return f"{statistics.median(mine) / best:.2f} vs {who} (p {p})"
+
+
+def paired_table(rows, noise, base, methods):
+    """Each method against `base` on the same seeds (Engram's variants share the design
+    and the noise stream of a seed): median log2 of the regret ratio, Wilcoxon p."""
+    from scipy.stats import wilcoxon
+    out = [f"median log2(regret ÷ {base}'s) over paired seeds at {noise:.0%} noise, Wilcoxon p in "
+           "brackets; negative: better than the base", "",
+           "| variant | " + " | ".join(FUNCTIONS) + " | mean |", "|---|" + "---|" * (len(FUNCTIONS) + 1)]
+    for m in methods:
+        if m == base:
+            continue
+        cells, means = [], []
+        for name in FUNCTIONS:
+            nz = 0.0 if FUNCTIONS[name][4] else noise
+            a = {x["seed"]: x["regret"] for x in rows if x["function"] == name and x["method"] == m and x["noise"] == nz}
+            b = {x["seed"]: x["regret"] for x in rows if x["function"] == name and x["method"] == base and x["noise"] == nz}
+            d = [math.log2(max(a[k], 1e-12) / max(b[k], 1e-12)) for k in sorted(a.keys() & b.keys())]
+            if len(d) < 5:
+                cells.append("–")
+                continue
+            p = wilcoxon(d).pvalue if any(d) else 1.0
+            cells.append(f"{statistics.median(d):+.2f} ({p:.2g})")
+            means.append(statistics.mean(d))
+        out.append(f"| {m} | " + " | ".join(cells) + f" | {statistics.mean(means):+.2f} |" if means else "")
+    return "\n".join(out)
+
+
+def table(rows, noise, methods):
+    out = [f"median regret [quartiles] at {noise:.0%} noise of the range (success9: binomial, 15 trials), "
+           f"budget {N_INIT} + {N_INFILL}; seeds per cell in parentheses",
+           "", "| function | " + " | ".join(methods) + " | engram ÷ best peer (p) |",
+           "|---|" + "---|" * (len(methods) + 1)]
+    for name in FUNCTIONS:
+        cells = []
+        for m in methods:
+            r = sorted(x["regret"] for x in rows if x["function"] == name and x["method"] == m
+                       and x["noise"] == (0.0 if FUNCTIONS[name][4] else noise))
+            if not r:
+                cells.append("–")
+                continue
+            q = statistics.quantiles(r, n=4, method="inclusive") if len(r) > 1 else [r[0]] * 3
+            cells.append(f"{statistics.median(r):.3g} [{q[0]:.3g}, {q[2]:.3g}] ({len(r)})")
+        out.append(f"| {name} | " + " | ".join(cells) + " | " + versus_best_peer(rows, name, noise, methods) + " |")
+    cpu = []
+    for m in methods:
+        s = [x["cpu_per_proposal"] for x in rows if x["method"] == m
+             and x["function"] in FUNCTIONS and x["noise"] in (noise, 0.0)]
+        cpu.append(f"{statistics.median(s) * 1e3:.3g} ms" if s and m != "random" else "–")
+    out.append("| CPU per proposal (median over runs) | " + " | ".join(cpu) + " | |")
+    return "\n".join(out)
+
+
+def main():
+    for var in ["OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"]:
+        os.environ.setdefault(var, "1")  # one thread per method, like Engram
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--noise", default="0.05", help="comma-separated noise levels (fractions of the range)")
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--functions", default=",".join(FUNCTIONS))
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--table", action="store_true", help="only print the tables of stored results")
+    ap.add_argument("--results", default=os.path.join(OUT, "results.jsonl"), help="the JSON-lines store")
+    ap.add_argument("--paired-against", help="print each method against this one, paired by seed")
+    ap.add_argument("--engram-exe", help="a prebuilt ask_tell binary (default: build target/release/...)")
+    args = ap.parse_args()
+    methods = args.methods.split(",")
+    noises = [float(v) for v in args.noise.split(",")]
+    os.makedirs(OUT, exist_ok=True)
+    results = args.results
+    if args.engram_exe:
+        os.environ["ENGRAM_ASK_TELL"] = os.path.abspath(args.engram_exe)
+    opener = gzip.open if results.endswith(".gz") else open
+    rows = [json.loads(l) for l in opener(results, "rt")] if os.path.exists(results) else []
+    failed = [r for r in rows if r.get("regret") is None]
+    if failed:
+        print(f"{len(failed)} failed runs left out of the tables, e.g. {failed[0]}", file=sys.stderr)
+    rows = [r for r in rows if r.get("regret") is not None]
+    if results.endswith(".gz") and not args.table:
+        sys.exit("a .gz store is read-only: use --table, or decompress it to add runs")
+    if not args.table:
+        if any(m.startswith("engram") for m in methods) and not args.engram_exe:
+            subprocess.run(["cargo", "build", "-q", "--release", "-p", "engram-bo", "--example", "ask_tell"],
+                           cwd=ROOT, check=True)
+        python = ensure_venv()
+        if os.path.realpath(sys.prefix) != os.path.realpath(VENV):
+            os.execv(python, [python, *sys.argv])
+        done = {(r["function"], r["noise"], r["method"], r["seed"]) for r in rows}
+        jobs = []  # seed-major, so that an interrupted benchmark has balanced cells
+        for seed in range(args.seeds):
+            for noise in noises:
+                for name in args.functions.split(","):
+                    for m in methods:
+                        job = (name, 0.0 if FUNCTIONS[name][4] else noise, m, seed)
+                        if job not in done and job not in jobs:
+                            jobs.append(job)
+        print(f"{len(jobs)} runs to do", file=sys.stderr)
+        with ProcessPoolExecutor(args.jobs) as pool, open(results, "a") as out:
+            for i, row in enumerate(pool.map(one, jobs)):
+                out.write(json.dumps(row) + "\n")
+                out.flush()
+                rows.append(row)
+                print(f"[{i + 1}/{len(jobs)}] {row['function']} {row['noise']} {row['method']} {row['seed']}: "
+                      f"regret {row['regret']:.4g}, {row['wall']:.1f} s", file=sys.stderr)
+    for noise in noises:
+        if args.paired_against:
+            print(paired_table(rows, noise, args.paired_against, methods))
+        else:
+            print(table(rows, noise, methods))
+        print()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,100 @@
+//! Engram's optimiser as a line-protocol process, so that a benchmark harness in any
+//! language can drive it exactly as it drives the other libraries (`bench/peers.py`).
+//!
+//! `cargo run --release -p engram-bo --example ask_tell -- DIM SEED [KNOB…]`
+//!
+//! Without knobs: Engram's defaults. Knobs, applied in order, for the ablations:
+//! `paper` (the paper's engine, `--paper-compat`), `ei`, `cb` (criteria), `prior=flat|dim`
+//! (ML or MAP fit), `screen=N` (random candidates screened for the criterion's maximiser's
+//! starts), `restarts=N`, `evals=N` (CMA-ES), `theta_max=V`, `kernel=m52|se`, `beta=B`,
+//! `refit=every`, `growth=G`, `refine=N`, `local_max=N` (model schedule). With `paper`,
+//! the fit, maximiser and schedule knobs are ignored (it is the paper's engine as
+//! `--paper-compat` runs it); the criterion, kernel and β knobs still apply.
+//!
+//! Protocol (minimisation, points in the unit cube, one line each way):
+//! the process prints `x v1 v2 … vd`, the harness answers with the observed value (or
+//! `nan` for a failed evaluation); once the search phases are spent the process prints
+//! `rec v1 … vd`, its recommendation (the point its final evaluations would re-score),
+//! and exits.
+
+use std::io::{BufRead, Write};
+
+use engram_bo::cmaes::CmaesSettings;
+use engram_bo::gp::{GpSettings, HyperPrior};
+use engram_bo::schedule::ModelSchedule;
+use engram_bo::{BoConfig, Evaluation, Optimizer};
+use engram_events::{Direction, InfillKind, KernelKind, Phase};
+
+fn line(tag: &str, x: &[f64]) -> String {
+    let v: Vec<String> = x.iter().map(|v| format!("{v:.17}")).collect();
+    format!("{tag} {}", v.join(" "))
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let usage = "usage: ask_tell DIM SEED [KNOB…]";
+    let dim: usize = args.get(1).ok_or(usage)?.parse()?;
+    let seed: u64 = args.get(2).ok_or(usage)?.parse()?;
+    let mut builder = BoConfig::builder(dim)
+        .seed(seed)
+        .direction(Direction::Minimize);
+    let mut gp = GpSettings::default();
+    let mut cmaes = CmaesSettings::default();
+    let mut schedule = ModelSchedule::default();
+    for knob in args.iter().skip(3).flat_map(|a| a.split(',')) {
+        let (key, value) = knob.split_once('=').unwrap_or((knob, ""));
+        match key {
+            "" | "default" => {}
+            "paper" => builder = builder.infill(InfillKind::EqiPaperCompat),
+            "ei" => builder = builder.infill(InfillKind::Ei),
+            "cb" => builder = builder.infill(InfillKind::ConfidenceBound),
+            "prior" if value == "flat" => gp.prior = HyperPrior::Flat,
+            "prior" if value == "dim" => gp.prior = HyperPrior::DimensionScaled,
+            "screen" => cmaes.screen = value.parse()?,
+            "restarts" => cmaes.restarts = value.parse()?,
+            "evals" => cmaes.evals_max = value.parse()?,
+            "theta_max" => gp.theta_max = value.parse()?,
+            "theta_min" => gp.theta_min = value.parse()?,
+            "fit_starts" => {
+                gp.starts = value.parse()?;
+                gp.screened = gp.starts;
+            }
+            "kernel" if value == "m52" => builder = builder.kernel(KernelKind::Matern52),
+            "kernel" if value == "se" => builder = builder.kernel(KernelKind::SquaredExponential),
+            "beta" => builder = builder.beta(value.parse()?),
+            "refit" if value == "every" => schedule = ModelSchedule::every_proposal(),
+            "growth" => schedule.anchor_growth = Some(value.parse()?),
+            "refine" => schedule.refine_iters = value.parse()?,
+            "local_max" => schedule.local_max = Some(value.parse()?),
+            _ => return Err(format!("unknown knob {knob:?}; {usage}").into()),
+        }
+    }
+    let paper = args
+        .iter()
+        .skip(3)
+        .any(|a| a.split(',').any(|k| k == "paper"));
+    if !paper {
+        builder = builder.gp(gp).cmaes(cmaes).schedule(schedule);
+    }
+    let mut opt = Optimizer::new(builder.build()?);
+    let stdin = std::io::stdin();
+    let mut input = stdin.lock().lines();
+    let mut out = std::io::stdout().lock();
+    while let Some(p) = opt.ask()? {
+        if p.phase == Phase::Final {
+            writeln!(out, "{}", line("rec", &p.unit))?;
+            return Ok(());
+        }
+        writeln!(out, "{}", line("x", &p.unit))?;
+        out.flush()?;
+        let answer = input.next().ok_or("the harness closed the pipe")??;
+        let value: f64 = answer.trim().parse()?;
+        let evaluation = if value.is_finite() {
+            Evaluation::score(value)
+        } else {
+            Evaluation::failed("not finite")
+        };
+        opt.tell(p.iteration, &evaluation)?;
+    }
+    Err("the budget has no final phase".into())
+}
