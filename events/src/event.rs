@@ -129,10 +129,38 @@ pub struct ObjectObserved {
     pub object: String,
     /// Where the cloud came from.
     pub source: ObjectSource,
-    /// Surface points in metres; may be empty when only the digest is recorded.
+    /// Surface points as the similarity compares them (resampled, normalised into the
+    /// unit sphere); may be empty when only the digest is recorded.
     pub cloud: Vec<[f32; 3]>,
     /// [`cloud_digest`] of the full cloud, so a cloud kept elsewhere can be matched.
     pub cloud_digest: u64,
+    /// The part's size: RMS distance of its surface points to their centroid, in metres,
+    /// measured before normalisation (which erases it). `None` when unknown (schema v1
+    /// records, clouds of unknown scale). Schema v2.
+    #[serde(default)]
+    pub size_m: Option<f32>,
+}
+
+/// Schema v1 of [`ObjectObserved`], kept to decode old logs.
+#[derive(Debug, Clone, PartialEq, Decode)]
+pub(crate) struct ObjectObservedV1 {
+    pub object: String,
+    pub source: ObjectSource,
+    pub cloud: Vec<[f32; 3]>,
+    pub cloud_digest: u64,
+}
+
+impl ObjectObservedV1 {
+    /// The v2 event: size unknown.
+    pub(crate) fn upgrade(self) -> ObjectObserved {
+        ObjectObserved {
+            object: self.object,
+            source: self.source,
+            cloud: self.cloud,
+            cloud_digest: self.cloud_digest,
+            size_m: None,
+        }
+    }
 }
 
 /// An optimisation run began: everything needed to replay or resume it.
@@ -431,7 +459,7 @@ impl EventType {
     /// The current schema version of this type's payload.
     pub fn schema_version(self) -> u16 {
         match self {
-            EventType::RunStarted => 2,
+            EventType::RunStarted | EventType::ObjectObserved => 2,
             _ => 1,
         }
     }

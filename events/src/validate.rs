@@ -212,6 +212,9 @@ impl ParamSpace {
     }
 }
 
+/// Largest part size an `ObjectObserved` may state, m (far beyond any graspable part).
+pub const SIZE_M_MAX: f64 = 1000.0;
+
 impl ObjectObserved {
     fn validate(&self) -> Result {
         name("object", &self.object)?;
@@ -219,6 +222,14 @@ impl ObjectObserved {
         for point in &self.cloud {
             for &c in point {
                 finite("cloud", f64::from(c))?;
+            }
+        }
+        if let Some(size) = self.size_m {
+            finite("size_m", f64::from(size))?;
+            if !(size > 0.0 && f64::from(size) <= SIZE_M_MAX) {
+                return Err(ValidationError::Inconsistent(
+                    "size_m must be positive and at most 1000 m",
+                ));
             }
         }
         Ok(())

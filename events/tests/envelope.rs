@@ -56,9 +56,9 @@ fn unknown_type_and_version_are_named() {
     assert_eq!(err, DecodeError::UnknownType(200));
     let err = envelope::decode(5, &reseal(record(0), 0, 9)).unwrap_err();
     assert_eq!(err, DecodeError::UnknownFormat(9));
-    let err = envelope::decode(5, &reseal(record(0), 2, 2)).unwrap_err();
+    let err = envelope::decode(5, &reseal(record(0), 2, 9)).unwrap_err();
     assert!(
-        matches!(err, DecodeError::UnsupportedVersion { version: 2, .. }),
+        matches!(err, DecodeError::UnsupportedVersion { version: 9, .. }),
         "{err}"
     );
 }

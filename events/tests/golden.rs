@@ -77,3 +77,19 @@ fn run_started_v1_decodes_with_no_arm_and_the_default_heap_seed() {
     }
     assert_eq!(record.event, expected);
 }
+
+#[test]
+fn object_observed_v1_decodes_with_its_size_unknown() {
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/object_observed.v1.bin");
+    let golden = std::fs::read(&path).unwrap();
+    let record = envelope::decode(SEQ, &golden).unwrap();
+    let mut expected = samples::samples()
+        .into_iter()
+        .find(|e| e.event_type() == EventType::ObjectObserved)
+        .unwrap();
+    if let engram_events::Event::ObjectObserved(o) = &mut expected {
+        o.size_m = None;
+    }
+    assert_eq!(record.event, expected);
+}

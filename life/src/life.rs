@@ -126,6 +126,8 @@ pub async fn live(
         similarity
             .send(Observe {
                 object: name.clone(),
+                // Catalogue clouds are in metres.
+                size_m: engram_similarity::cloud::size(&cloud),
                 cloud,
                 source: ObjectSource::Catalogue,
             })

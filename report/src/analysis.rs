@@ -91,6 +91,8 @@ pub struct LogFacts {
     pub unfinished: Vec<(u64, String, usize)>,
     /// The latest embedding of each object per model id.
     pub embeddings: BTreeMap<String, BTreeMap<String, Vec<f32>>>,
+    /// The latest known size of each object, m (objects of unknown size are absent).
+    pub sizes_m: BTreeMap<String, f32>,
 }
 
 /// Folds events, in log order, into runs.
@@ -138,7 +140,14 @@ pub fn fold<'a>(events: impl IntoIterator<Item = &'a Event>) -> LogFacts {
                     .or_default()
                     .insert(e.model_id.clone(), e.vector.clone());
             }
-            Event::ObjectObserved(_) => {}
+            Event::ObjectObserved(o) => match o.size_m {
+                Some(size) => {
+                    facts.sizes_m.insert(o.object.clone(), size);
+                }
+                None => {
+                    facts.sizes_m.remove(&o.object);
+                }
+            },
         }
     }
     for (_, mut r) in runs {
@@ -351,8 +360,10 @@ pub struct SimilarityRow {
     pub requested: String,
     /// The part its points came from.
     pub most_similar: String,
-    /// L2 distance between their latest embeddings by a common model (if any).
+    /// L2 distance between their latest embeddings by a common model (if any): shape.
     pub distance: Option<f32>,
+    /// Size of the requested part ÷ size of its source, when both are known.
+    pub size_ratio: Option<f32>,
 }
 
 /// One row per (requested, most similar) pair among the runs, with the embedding
@@ -382,10 +393,16 @@ pub fn similarity_rows(facts: &LogFacts) -> Vec<SimilarityRow> {
                 )
             })
         });
+        let size_ratio = facts
+            .sizes_m
+            .get(&r.object)
+            .zip(facts.sizes_m.get(from))
+            .map(|(a, b)| a / b);
         rows.push(SimilarityRow {
             requested: r.object.clone(),
             most_similar: from.clone(),
             distance,
+            size_ratio,
         });
     }
     rows

@@ -26,13 +26,16 @@ pub fn table_iii(rows: &[TableRow]) -> String {
 
 /// Requested part, most similar known part, distance.
 pub fn similarity(rows: &[SimilarityRow]) -> String {
-    let mut t = String::from("| requested | most similar | distance |\n|---|---|---|\n");
+    let mut t = String::from(
+        "| requested | most similar | shape distance | size ratio |\n|---|---|---|---|\n",
+    );
     for r in rows {
         t.push_str(&format!(
-            "| {} | {} | {} |\n",
+            "| {} | {} | {} | {} |\n",
             r.requested,
             r.most_similar,
-            r.distance.map_or("-".into(), |d| format!("{d:.3}"))
+            r.distance.map_or("-".into(), |d| format!("{d:.3}")),
+            r.size_ratio.map_or("-".into(), |s| format!("{s:.2}"))
         ));
     }
     t

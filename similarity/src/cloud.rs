@@ -77,6 +77,33 @@ pub fn validate(points: &[[f32; 3]]) -> Result<(), CloudError> {
     Ok(())
 }
 
+/// The size of a cloud in its own units: the RMS distance of its points to their
+/// centroid. What [`normalise`] removes, so similarity can weigh it back in (see
+/// `compare::with_size`). `None` for an empty, degenerate or non-finite cloud.
+pub fn size(points: &[[f32; 3]]) -> Option<f32> {
+    if points.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let mut c = [0.0f64; 3];
+    for p in points {
+        for k in 0..3 {
+            c[k] += f64::from(p[k]) / n;
+        }
+    }
+    let ms: f64 = points
+        .iter()
+        .map(|p| {
+            (0..3)
+                .map(|k| (f64::from(p[k]) - c[k]).powi(2))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / n;
+    let r = ms.sqrt() as f32;
+    (r.is_finite() && r > 0.0).then_some(r)
+}
+
 /// Centres the cloud on its centroid and scales it into the unit sphere.
 pub fn normalise(points: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, CloudError> {
     validate(points)?;

@@ -13,6 +13,22 @@ use crate::{baseline, cloud};
 /// Points every compared cloud is resampled to.
 pub const CLOUD_POINTS: usize = 1024;
 
+/// Distance added per unit of |ln(size ratio)| between two parts of known size: a copy
+/// 5 % larger adds 1.0 (the sampling noise between twin clouds), one 3× larger 22 — as
+/// far as unrelated shapes are in PointNet's space (3–75 here) — because the gripper's
+/// opening and the grasp depth that suit a part depend on its size, which the
+/// normalisation into the unit sphere erases.
+pub const SIZE_WEIGHT: f32 = 20.0;
+
+/// A shape distance with size weighed back in: `shape + SIZE_WEIGHT · |ln(a / b)|`, or
+/// the shape distance alone when either size is unknown.
+pub fn with_size(shape: f32, a: Option<f32>, b: Option<f32>) -> f32 {
+    match (a, b) {
+        (Some(a), Some(b)) if a > 0.0 && b > 0.0 => shape + SIZE_WEIGHT * (a / b).ln().abs(),
+        _ => shape,
+    }
+}
+
 /// How clouds are compared.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {

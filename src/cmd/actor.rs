@@ -132,10 +132,14 @@ fn similarity(store: Store, comparer: Comparer, max_points: usize) -> anyhow::Re
             .context("starting the similarity actor")?;
         for part in engram_sim::parts::catalogue() {
             similarity
-                .send(Observe {
-                    object: part.name.clone(),
-                    cloud: part_cloud(part),
-                    source: ObjectSource::Catalogue,
+                .send({
+                    let cloud = part_cloud(part);
+                    Observe {
+                        object: part.name.clone(),
+                        size_m: engram_similarity::cloud::size(&cloud),
+                        cloud,
+                        source: ObjectSource::Catalogue,
+                    }
                 })
                 .await
                 .map_err(|_| anyhow::anyhow!("the similarity actor stopped"))?

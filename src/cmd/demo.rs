@@ -154,6 +154,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
                     object: object.to_string(),
                     source: ObjectSource::Catalogue,
                     cloud_digest: cloud_digest(&points),
+                    size_m: None,
                     cloud: points,
                 })])
                 .await?;

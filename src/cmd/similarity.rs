@@ -18,7 +18,7 @@ use super::args::CompareArgs;
 use crate::table::Table;
 
 /// How clouds are compared (re-exported for the commands).
-pub use engram_similarity::compare::{Comparer, Descriptor, CLOUD_POINTS};
+pub use engram_similarity::compare::{with_size, Comparer, Descriptor, CLOUD_POINTS};
 
 /// The classes for training: the procedural families plus every catalogue part.
 fn training_classes() -> Vec<(String, ClassSampler)> {
@@ -157,16 +157,24 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
         } => {
             let comparer = compare.comparer(data)?;
             let store = super::open(data)?;
-            let raw = match (&part, &cloud) {
-                (_, Some(file)) => engram_similarity::cloud::read(file)?,
+            // A file's units are its own: its size is unknown, so it is compared by shape.
+            let (raw, size_m) = match (&part, &cloud) {
+                (_, Some(file)) => (engram_similarity::cloud::read(file)?, None),
                 (Some(name), None) => known_clouds(&store)?
                     .into_iter()
-                    .find(|(n, _)| n == name)
-                    .map(|(_, c)| c)
+                    .find(|k| k.name == *name)
+                    .map(|k| (k.cloud, k.size_m))
                     .ok_or_else(|| anyhow::anyhow!("no known part named {name:?}"))?,
                 (None, None) => anyhow::bail!("give --part NAME or --cloud FILE"),
             };
-            query(&store, part.as_deref(), &raw, &comparer, top, json)?;
+            query(
+                &store,
+                part.as_deref(),
+                (&raw, size_m),
+                &comparer,
+                top,
+                json,
+            )?;
         }
         Command::Matrix { compare, json } => {
             let comparer = compare.comparer(data)?;
@@ -307,16 +315,37 @@ pub fn part_cloud(part: &engram_sim::parts::Part) -> Vec<[f32; 3]> {
         .sample_surface(4 * CLOUD_POINTS, &mut Rng::derive(seed, 1))
 }
 
+/// A part the robot can compare with: its cloud and, when known, its size in metres.
+pub struct Known {
+    /// Its name.
+    pub name: String,
+    /// Its cloud (in metres for the catalogue, prepared for the semantic memory's).
+    pub cloud: Vec<[f32; 3]>,
+    /// Its size (`cloud::size` in metres), `None` if unknown.
+    pub size_m: Option<f32>,
+}
+
 /// Every known part: the catalogue plus every object in the semantic memory with a cloud.
-pub fn known_clouds(store: &Store) -> anyhow::Result<Vec<(String, Vec<[f32; 3]>)>> {
-    let mut known: Vec<(String, Vec<[f32; 3]>)> = engram_sim::parts::catalogue()
+pub fn known_clouds(store: &Store) -> anyhow::Result<Vec<Known>> {
+    let mut known: Vec<Known> = engram_sim::parts::catalogue()
         .iter()
-        .map(|p| (p.name.clone(), part_cloud(p)))
+        .map(|p| {
+            let cloud = part_cloud(p);
+            Known {
+                name: p.name.clone(),
+                size_m: cloud::size(&cloud),
+                cloud,
+            }
+        })
         .collect();
     let semantic = store.with_memories(|m| m.semantic().clone())?;
     for (name, entry) in semantic.objects() {
-        if entry.cloud.len() >= cloud::CLOUD_POINTS_MIN && !known.iter().any(|(n, _)| n == name) {
-            known.push((name.clone(), entry.cloud.clone()));
+        if entry.cloud.len() >= cloud::CLOUD_POINTS_MIN && !known.iter().any(|k| k.name == *name) {
+            known.push(Known {
+                name: name.clone(),
+                cloud: entry.cloud.clone(),
+                size_m: entry.size_m,
+            });
         }
     }
     Ok(known)
@@ -332,8 +361,10 @@ fn add(store: &Store, name: &str, file: &Path, comparer: &Comparer) -> anyhow::R
         engram_sim::parts::part(name).is_none(),
         "{name:?} is a part of the built-in catalogue; choose another name"
     );
-    // The same registration as the similarity actor's, with its duplicate check.
-    let events = registration::events(comparer, name, &raw, source)?;
+    // The same registration as the similarity actor's, with its duplicate check. A
+    // file's units are its own (metres or millimetres): its size is not recorded, so it
+    // is compared by shape alone.
+    let events = registration::events(comparer, name, &raw, None, source)?;
     let semantic = store.with_memories(|m| m.semantic().clone())?;
     if let Some((digest, source)) = registration::identity(&events) {
         if registration::decide(&semantic, name, digest, source)? == Decision::Known {
@@ -355,7 +386,7 @@ fn add(store: &Store, name: &str, file: &Path, comparer: &Comparer) -> anyhow::R
 fn query(
     store: &Store,
     name: Option<&str>,
-    raw: &[[f32; 3]],
+    (raw, size_m): (&[[f32; 3]], Option<f32>),
     comparer: &Comparer,
     top: usize,
     as_json: bool,
@@ -363,11 +394,12 @@ fn query(
     let q = comparer.describe(raw)?;
     let mut ranked: Vec<(String, f32)> = known_clouds(store)?
         .into_iter()
-        .filter(|(n, _)| Some(n.as_str()) != name)
-        .map(|(n, c)| {
-            comparer
-                .describe(&c)
-                .map(|d| (n, comparer.distance(&q, &d)))
+        .filter(|k| Some(k.name.as_str()) != name)
+        .map(|k| {
+            comparer.describe(&k.cloud).map(|d| {
+                let shape = comparer.distance(&q, &d);
+                (k.name, with_size(shape, size_m, k.size_m))
+            })
         })
         .collect::<Result<_, _>>()?;
     ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
@@ -396,18 +428,21 @@ fn matrix(store: &Store, comparer: &Comparer, as_json: bool) -> anyhow::Result<(
     let known = known_clouds(store)?;
     let descriptors: Vec<Descriptor> = known
         .iter()
-        .map(|(_, c)| comparer.describe(c))
+        .map(|k| comparer.describe(&k.cloud))
         .collect::<Result<_, _>>()?;
     let n = known.len();
     let d: Vec<Vec<f32>> = (0..n)
         .map(|i| {
             (0..n)
-                .map(|j| comparer.distance(&descriptors[i], &descriptors[j]))
+                .map(|j| {
+                    let shape = comparer.distance(&descriptors[i], &descriptors[j]);
+                    with_size(shape, known[i].size_m, known[j].size_m)
+                })
                 .collect()
         })
         .collect();
     if as_json {
-        let names: Vec<&str> = known.iter().map(|(n, _)| n.as_str()).collect();
+        let names: Vec<&str> = known.iter().map(|k| k.name.as_str()).collect();
         println!(
             "{}",
             json!({"method": comparer.model_id(), "parts": names, "distances": d})
@@ -415,7 +450,7 @@ fn matrix(store: &Store, comparer: &Comparer, as_json: bool) -> anyhow::Result<(
         return Ok(());
     }
     let mut header = vec!["part", "nearest"];
-    let names: Vec<String> = known.iter().map(|(n, _)| n.clone()).collect();
+    let names: Vec<String> = known.iter().map(|k| k.name.clone()).collect();
     header.extend(names.iter().map(String::as_str));
     let mut t = Table::new(&header);
     for i in 0..n {

@@ -15,6 +15,7 @@ fn observed(name: &str) -> Event {
         source: ObjectSource::Catalogue,
         cloud_digest: 0,
         cloud: Vec::new(),
+        size_m: None,
     })
 }
 

@@ -25,7 +25,7 @@ use engram_similarity::cloud;
 pub mod cloud_check;
 pub mod registration;
 pub use cloud_check::{check, CloudLimits, CloudRejected};
-use engram_similarity::compare::{Comparer, Descriptor, CLOUD_POINTS};
+use engram_similarity::compare::{with_size, Comparer, Descriptor, CLOUD_POINTS};
 pub use registration::{Decision, SimilarityError};
 
 /// Most clouds from the bus registered per minute (a flood is refused, by name).
@@ -54,6 +54,8 @@ pub struct Observe {
     pub object: String,
     /// Its cloud.
     pub cloud: Vec<[f32; 3]>,
+    /// Its size in metres (`cloud::size` of the cloud in metres), `None` if unknown.
+    pub size_m: Option<f32>,
     /// Where it came from.
     pub source: ObjectSource,
 }
@@ -94,6 +96,8 @@ pub enum FromBus {
         received: usize,
         /// The prepared cloud (normalised, resampled).
         prepared: Vec<[f32; 3]>,
+        /// The cloud's size before normalisation, m.
+        size_m: Option<f32>,
     },
     /// Refused.
     Refused {
@@ -107,19 +111,6 @@ pub enum FromBus {
 }
 
 impl SimilarityActor {
-    /// The descriptor of a semantic entry: its stored embedding when this comparer's
-    /// model made one, else described afresh from its cloud.
-    fn describe(&self, semantic: &SemanticMemory, name: &str) -> Option<Descriptor> {
-        let e = semantic.object(name)?;
-        if let Some(stored) = e.embeddings.get(self.comparer.model_id()) {
-            return Some(Descriptor::Vector(stored.vector.clone()));
-        }
-        if e.cloud.len() < cloud::CLOUD_POINTS_MIN {
-            return None;
-        }
-        self.comparer.describe(&e.cloud).ok()
-    }
-
     fn nearest_in(
         &self,
         semantic: &SemanticMemory,
@@ -127,27 +118,7 @@ impl SimilarityActor {
         among: Option<&[String]>,
         rank: Rank,
     ) -> Result<Option<(String, f32)>, SimilarityError> {
-        let mine = self
-            .describe(semantic, object)
-            .ok_or_else(|| SimilarityError::NoCloud(object.to_string()))?;
-        let mut best: Option<(String, f32)> = None;
-        for name in semantic.objects().keys() {
-            if name == object || among.is_some_and(|a| !a.contains(name)) {
-                continue;
-            }
-            let Some(theirs) = self.describe(semantic, name) else {
-                continue;
-            };
-            let d = self.comparer.distance(&mine, &theirs);
-            let better = |bd: f32| match rank {
-                Rank::Nearest => d < bd,
-                Rank::Farthest => d > bd,
-            };
-            if best.as_ref().is_none_or(|(_, bd)| better(*bd)) {
-                best = Some((name.clone(), d));
-            }
-        }
-        Ok(best)
+        nearest(&self.comparer, semantic, object, among, rank)
     }
 
     /// Answers `frame` with a refusal saying why.
@@ -169,6 +140,52 @@ impl SimilarityActor {
             }
         }
     }
+}
+
+/// The descriptor of a semantic entry: its stored embedding when this comparer's model
+/// made one, else described afresh from its cloud.
+fn describe(comparer: &Comparer, semantic: &SemanticMemory, name: &str) -> Option<Descriptor> {
+    let e = semantic.object(name)?;
+    if let Some(stored) = e.embeddings.get(comparer.model_id()) {
+        return Some(Descriptor::Vector(stored.vector.clone()));
+    }
+    if e.cloud.len() < cloud::CLOUD_POINTS_MIN {
+        return None;
+    }
+    comparer.describe(&e.cloud).ok()
+}
+
+/// The known object most (or, for a negative control, least) similar to `object`, among
+/// `among` if given: shape distance by `comparer`, plus the size term of
+/// [`with_size`] where both sizes are known. Pure: the semantic memory in, a name out.
+pub fn nearest(
+    comparer: &Comparer,
+    semantic: &SemanticMemory,
+    object: &str,
+    among: Option<&[String]>,
+    rank: Rank,
+) -> Result<Option<(String, f32)>, SimilarityError> {
+    let mine = describe(comparer, semantic, object)
+        .ok_or_else(|| SimilarityError::NoCloud(object.to_string()))?;
+    let size = |name: &str| semantic.object(name).and_then(|e| e.size_m);
+    let mut best: Option<(String, f32)> = None;
+    for name in semantic.objects().keys() {
+        if name == object || among.is_some_and(|a| !a.contains(name)) {
+            continue;
+        }
+        let Some(theirs) = describe(comparer, semantic, name) else {
+            continue;
+        };
+        let d = with_size(comparer.distance(&mine, &theirs), size(object), size(name));
+        let better = |bd: f32| match rank {
+            Rank::Nearest => d < bd,
+            Rank::Farthest => d > bd,
+        };
+        if best.as_ref().is_none_or(|(_, bd)| better(*bd)) {
+            best = Some((name.clone(), d));
+        }
+    }
+    Ok(best)
 }
 
 fn semantic(
@@ -208,7 +225,13 @@ impl Handler<Observe> for SimilarityActor {
     type Result = ResponseFuture<Result<Option<Range<u64>>, SimilarityError>>;
 
     fn handle(&mut self, msg: Observe, _ctx: &mut Self::Context) -> Self::Result {
-        let events = registration::events(&self.comparer, &msg.object, &msg.cloud, msg.source);
+        let events = registration::events(
+            &self.comparer,
+            &msg.object,
+            &msg.cloud,
+            msg.size_m,
+            msg.source,
+        );
         let memory = self.memory.clone();
         Box::pin(async move { register(memory, msg.object, events?).await })
     }
@@ -232,7 +255,7 @@ impl Handler<FromBus> for SimilarityActor {
     type Result = ResponseActFuture<Self, ()>;
 
     fn handle(&mut self, msg: FromBus, _ctx: &mut Self::Context) -> Self::Result {
-        let (frame, object, received, prepared) = match msg {
+        let (frame, object, received, prepared, size_m) = match msg {
             FromBus::Refused {
                 frame,
                 object,
@@ -252,7 +275,8 @@ impl Handler<FromBus> for SimilarityActor {
                 object,
                 received,
                 prepared,
-            } => (frame, object, received, prepared),
+                size_m,
+            } => (frame, object, received, prepared, size_m),
         };
         if !self.bus_limit.admit(std::time::Instant::now()) {
             let reason = format!(
@@ -265,7 +289,7 @@ impl Handler<FromBus> for SimilarityActor {
         let source = ObjectSource::Vision {
             publisher: Topic::VisionCloud.service().to_string(),
         };
-        let events = registration::events(&self.comparer, &object, &prepared, source);
+        let events = registration::events(&self.comparer, &object, &prepared, size_m, source);
         let memory = self.memory.clone();
         let name = object.clone();
         let work = async move {
@@ -375,6 +399,8 @@ fn from_bus(header: &CloudHeader, points: &[[f32; 3]], limits: CloudLimits) -> F
             object,
             received: points.len(),
             prepared,
+            // The bus carries clouds in metres.
+            size_m: cloud::size(points),
         },
         Err(e) => refused(e.to_string()),
     }

@@ -123,12 +123,14 @@ pub fn decide(
     }
 }
 
-/// The events that register `object` with the cloud `raw`: its prepared cloud
-/// (`ObjectObserved`) and, when the comparer embeds, its embedding.
+/// The events that register `object` with the cloud `raw` and its size in metres (if
+/// known; see `cloud::size`): its prepared cloud (`ObjectObserved`) and, when the
+/// comparer embeds, its embedding.
 pub fn events(
     comparer: &Comparer,
     object: &str,
     raw: &[[f32; 3]],
+    size_m: Option<f32>,
     source: ObjectSource,
 ) -> Result<Vec<Event>, SimilarityError> {
     let prepared = cloud::prepare(raw, CLOUD_POINTS, 0)?;
@@ -137,6 +139,7 @@ pub fn events(
         source,
         cloud_digest: cloud_digest(&prepared),
         cloud: prepared.clone(),
+        size_m,
     })];
     if let Some(vector) = comparer.embedding(&prepared) {
         events.push(Event::EmbeddingComputed(EmbeddingComputed {

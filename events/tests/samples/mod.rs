@@ -31,6 +31,7 @@ pub fn samples() -> Vec<Event> {
             },
             cloud_digest: cloud_digest(&cloud),
             cloud,
+            size_m: Some(0.0125),
         }),
         Event::RunStarted(RunStarted {
             run: 3,

@@ -25,6 +25,8 @@ pub struct SemanticEntry {
     pub cloud: Vec<[f32; 3]>,
     /// Digest of the latest cloud.
     pub cloud_digest: Option<u64>,
+    /// The part's size from the latest `ObjectObserved`, m (`None`: unknown).
+    pub size_m: Option<f32>,
     /// Seq of the latest `ObjectObserved`.
     pub observed_seq: Option<u64>,
     /// Latest embedding per model id.
@@ -64,7 +66,7 @@ impl SemanticMemory {
 
 impl Projection for SemanticMemory {
     const NAME: &'static str = "semantic";
-    const VERSION: u32 = 1;
+    const VERSION: u32 = 2;
 
     fn apply(&mut self, seq: u64, event: &Event) {
         match event {
@@ -73,6 +75,7 @@ impl Projection for SemanticMemory {
                 entry.source = Some(e.source.clone());
                 entry.cloud = e.cloud.clone();
                 entry.cloud_digest = Some(e.cloud_digest);
+                entry.size_m = e.size_m;
                 entry.observed_seq = Some(seq);
             }
             Event::EmbeddingComputed(e) => {

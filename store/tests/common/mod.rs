@@ -65,6 +65,7 @@ pub fn lifelong_log(seed: u64, runs: u64, trials_per_run: u32) -> Vec<Event> {
             source: ObjectSource::Catalogue,
             cloud_digest: cloud_digest(&cloud),
             cloud,
+            size_m: Some(0.02),
         }));
         events.push(Event::EmbeddingComputed(EmbeddingComputed {
             object: object.into(),
