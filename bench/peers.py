@@ -119,6 +119,70 @@ FUNCTIONS = {
 }
 
 
+# The simulated cell: tuning the 9-parameter grasp pipeline for one part, each
+# evaluation 15 grasps on a fresh heap (`engram sim evaluator`); the recommendation is
+# then scored on the same TEST_HEAPS fresh heaps × 15 grasps for every method. The value
+# minimised is −(success rate); the regret is 1 − the recommendation's test success rate.
+CELL_PARTS = ["peg", "hex-nut"]
+TEST_HEAPS = 8
+for _part in CELL_PARTS:
+    FUNCTIONS[f"cell:{_part}"] = (9, None, -1.0, None, True)
+
+
+@functools.lru_cache(maxsize=None)
+def cell_space():
+    out = subprocess.run([os.path.join(ROOT, "target", "release", "engram"), "sim", "params", "--toml"],
+                         check=True, capture_output=True, text=True).stdout
+    lows = [float(l.split("=")[1]) for l in out.splitlines() if l.startswith("low")]
+    highs = [float(l.split("=")[1]) for l in out.splitlines() if l.startswith("high")]
+    assert len(lows) == len(highs) == 9, out
+    return lows, highs
+
+
+class Cell:
+    """A running `engram sim evaluator` for one part and heap seed."""
+
+    def __init__(self, part, seed):
+        exe = os.path.join(ROOT, "target", "release", "engram")
+        self.p = subprocess.Popen([exe, "sim", "evaluator", "--part", part, "--seed", str(seed)],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1)
+        self.trial = 0
+
+    def success(self, unit):
+        lows, highs = cell_space()
+        params = [lo + (hi - lo) * min(1.0, max(0.0, float(u))) for u, lo, hi in zip(unit, lows, highs)]
+        self.p.stdin.write(json.dumps({"trial": self.trial, "params": params}) + "\n")
+        self.p.stdin.flush()
+        self.trial += 1
+        reply = json.loads(self.p.stdout.readline())
+        if "score" not in reply:
+            raise RuntimeError(f"the cell refused a trial: {reply}")
+        return reply["score"] / 100.0
+
+    def close(self):
+        self.p.stdin.close()
+        self.p.wait()
+
+
+class CellProblem:
+    """The cell as a benchmark problem, with the interface of `Problem`."""
+
+    def __init__(self, name, seed):
+        self.name, self.noise, self.dim, self.binomial, self.sd = name, 0.0, 9, True, 0.0
+        self.part = name.split(":", 1)[1]
+        self.cell = Cell(self.part, 1000 + seed)
+
+    def observe(self, x):
+        return -self.cell.success(x)
+
+    def regret(self, x):
+        self.cell.close()
+        test = Cell(self.part, 777_000)  # the same fresh heaps for every method and seed
+        scores = [test.success(x) for _ in range(TEST_HEAPS)]
+        test.close()
+        return 1.0 - sum(scores) / len(scores)
+
+
 @functools.lru_cache(maxsize=None)
 def function_range(name):
     import random
@@ -304,7 +368,7 @@ def run_one(job):
         torch.set_num_threads(1)
     except ImportError:
         pass
-    problem = Problem(name, noise, seed)
+    problem = CellProblem(name, seed) if name.startswith("cell:") else Problem(name, noise, seed)
     t = time.time()
     if method == "engram":
         x, cpu = run_engram(problem, seed, "default")
@@ -345,14 +409,15 @@ def paired_table(rows, noise, base, methods):
     """Each method against `base` on the same seeds (Engram's variants share the design
     and the noise stream of a seed): median log2 of the regret ratio, Wilcoxon p."""
     from scipy.stats import wilcoxon
+    present = [f for f in FUNCTIONS if any(x["function"] == f for x in rows)]
     out = [f"median log2(regret ÷ {base}'s) over paired seeds at {noise:.0%} noise, Wilcoxon p in "
            "brackets; negative: better than the base", "",
-           "| variant | " + " | ".join(FUNCTIONS) + " | mean |", "|---|" + "---|" * (len(FUNCTIONS) + 1)]
+           "| variant | " + " | ".join(present) + " | mean |", "|---|" + "---|" * (len(present) + 1)]
     for m in methods:
         if m == base:
             continue
         cells, means = [], []
-        for name in FUNCTIONS:
+        for name in present:
             nz = 0.0 if FUNCTIONS[name][4] else noise
             a = {x["seed"]: x["regret"] for x in rows if x["function"] == name and x["method"] == m and x["noise"] == nz}
             b = {x["seed"]: x["regret"] for x in rows if x["function"] == name and x["method"] == base and x["noise"] == nz}
@@ -372,7 +437,7 @@ def table(rows, noise, methods):
            f"budget {N_INIT} + {N_INFILL}; seeds per cell in parentheses",
            "", "| function | " + " | ".join(methods) + " | engram ÷ best peer (p) |",
            "|---|" + "---|" * (len(methods) + 1)]
-    for name in FUNCTIONS:
+    for name in [f for f in FUNCTIONS if any(x["function"] == f for x in rows)]:
         cells = []
         for m in methods:
             r = sorted(x["regret"] for x in rows if x["function"] == name and x["method"] == m
@@ -399,7 +464,8 @@ def main():
     ap.add_argument("--noise", default="0.05", help="comma-separated noise levels (fractions of the range)")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--functions", default=",".join(FUNCTIONS))
+    ap.add_argument("--functions", default=",".join(f for f in FUNCTIONS if not f.startswith("cell:")),
+                    help="comma-separated; the simulated cell is cell:peg, cell:hex-nut (not in the default)")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--table", action="store_true", help="only print the tables of stored results")
     ap.add_argument("--results", default=os.path.join(OUT, "results.jsonl"), help="the JSON-lines store")
@@ -424,6 +490,8 @@ def main():
         if any(m.startswith("engram") for m in methods) and not args.engram_exe:
             subprocess.run(["cargo", "build", "-q", "--release", "-p", "engram-bo", "--example", "ask_tell"],
                            cwd=ROOT, check=True)
+        if any(f.startswith("cell:") for f in args.functions.split(",")):
+            subprocess.run(["cargo", "build", "-q", "--release", "--bin", "engram"], cwd=ROOT, check=True)
         python = ensure_venv()
         if os.path.realpath(sys.prefix) != os.path.realpath(VENV):
             os.execv(python, [python, *sys.argv])
