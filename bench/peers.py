@@ -405,11 +405,11 @@ def versus_best_peer(rows, name, noise, methods):
     return f"{statistics.median(mine) / best:.2f} vs {who} (p {p})"
 
 
-def paired_table(rows, noise, base, methods):
+def paired_table(rows, noise, base, methods, functions):
     """Each method against `base` on the same seeds (Engram's variants share the design
     and the noise stream of a seed): median log2 of the regret ratio, Wilcoxon p."""
     from scipy.stats import wilcoxon
-    present = [f for f in FUNCTIONS if any(x["function"] == f for x in rows)]
+    present = [f for f in functions if any(x["function"] == f for x in rows)]
     out = [f"median log2(regret ÷ {base}'s) over paired seeds at {noise:.0%} noise, Wilcoxon p in "
            "brackets; negative: better than the base", "",
            "| variant | " + " | ".join(present) + " | mean |", "|---|" + "---|" * (len(present) + 1)]
@@ -432,12 +432,16 @@ def paired_table(rows, noise, base, methods):
     return "\n".join(out)
 
 
-def table(rows, noise, methods):
-    out = [f"median regret [quartiles] at {noise:.0%} noise of the range (success9: binomial, 15 trials), "
-           f"budget {N_INIT} + {N_INFILL}; seeds per cell in parentheses",
+def table(rows, noise, methods, functions):
+    if all(f.startswith("cell:") for f in functions):
+        what = (f"median regret = 1 − the recommendation's success rate on {TEST_HEAPS} common fresh heaps × "
+                f"15 grasps [quartiles]")
+    else:
+        what = f"median regret [quartiles] at {noise:.0%} noise of the range (success9: binomial, 15 trials)"
+    out = [f"{what}, budget {N_INIT} + {N_INFILL}; seeds per cell in parentheses",
            "", "| function | " + " | ".join(methods) + " | engram ÷ best peer (p) |",
            "|---|" + "---|" * (len(methods) + 1)]
-    for name in [f for f in FUNCTIONS if any(x["function"] == f for x in rows)]:
+    for name in [f for f in functions if any(x["function"] == f for x in rows)]:
         cells = []
         for m in methods:
             r = sorted(x["regret"] for x in rows if x["function"] == name and x["method"] == m
@@ -451,7 +455,7 @@ def table(rows, noise, methods):
     cpu = []
     for m in methods:
         s = [x["cpu_per_proposal"] for x in rows if x["method"] == m
-             and x["function"] in FUNCTIONS and x["noise"] in (noise, 0.0)]
+             and x["function"] in functions and x["noise"] in (noise, 0.0)]
         cpu.append(f"{statistics.median(s) * 1e3:.3g} ms" if s and m != "random" else "–")
     out.append("| CPU per proposal (median over runs) | " + " | ".join(cpu) + " | |")
     return "\n".join(out)
@@ -514,9 +518,9 @@ def main():
                       f"regret {row['regret']:.4g}, {row['wall']:.1f} s", file=sys.stderr)
     for noise in noises:
         if args.paired_against:
-            print(paired_table(rows, noise, args.paired_against, methods))
+            print(paired_table(rows, noise, args.paired_against, methods, args.functions.split(",")))
         else:
-            print(table(rows, noise, methods))
+            print(table(rows, noise, methods, args.functions.split(",")))
         print()
 
 
