@@ -355,11 +355,12 @@ pub fn profile_log_likelihood(
     kernel: KernelKind,
     hyper: &Hyper,
 ) -> Option<(f64, Vec<f64>, f64)> {
-    let d = check(x, y).ok()?;
-    let flat: Vec<f64> = x.iter().flatten().copied().collect();
-    let pairs = Pairs::new(&flat, x.len(), d);
-    let (ys, _, _) = standardise(y);
-    likelihood_and_gradient(&pairs, &ys, kernel, hyper)
+    let settings = GpSettings {
+        kernel,
+        ..GpSettings::default()
+    };
+    let f = Gp::fitting(x, y, &settings).ok()?;
+    likelihood_and_gradient(&f.pairs, &f.ys, kernel, hyper)
 }
 
 /// One likelihood maximisation's problem: the data's pairwise distances, the

@@ -96,6 +96,9 @@ pub struct Recommendation {
 /// A fitted model with the points (and minimisation values) it was conditioned on.
 type ModelOnPoints = (Gp, Vec<Vec<f64>>, Vec<f64>);
 
+/// The recommendation's model and the points it holds.
+type FinalModel = (Gp, Vec<Vec<f64>>);
+
 /// One BO run as an ask/tell state machine.
 #[derive(Debug, Clone)]
 pub struct Optimizer {
@@ -248,14 +251,7 @@ impl Optimizer {
         rng: &mut Rng,
     ) -> Result<ModelOnPoints, GpError> {
         let schedule = self.config.schedule;
-        let subset = |x: &[Vec<f64>], y: &[f64]| -> (Vec<Vec<f64>>, Vec<f64>) {
-            schedule
-                .keep(x, y)
-                .into_iter()
-                .map(|i| (x[i].clone(), y[i]))
-                .unzip()
-        };
-        let (kx, ky) = subset(x, y);
+        let (kx, ky) = schedule.kept(x, y);
         let Some(a) = schedule.anchor(x.len()) else {
             let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
             return Ok((gp, kx, ky));
@@ -268,7 +264,7 @@ impl Optimizer {
         let hyper = match cached {
             Some(h) => h,
             None => {
-                let (px, py) = subset(&x[..a], &y[..a]);
+                let (px, py) = schedule.kept(&x[..a], &y[..a]);
                 let mut anchor_rng = Rng::stream(self.config.seed, Purpose::AnchorFit, a as u64);
                 match Gp::fit(&px, &py, &self.config.gp, &mut anchor_rng) {
                     Ok(gp) => {
@@ -396,24 +392,20 @@ impl Optimizer {
         self.tell(expected, &trial.evaluation())
     }
 
-    fn final_model(&self) -> Result<Option<Gp>, BoError> {
+    /// The model of the recommendation and the points it holds (all of them up to the
+    /// schedule's cap); `None` with fewer than two scored points.
+    fn final_model(&self) -> Result<Option<FinalModel>, BoError> {
         let (_, x, y) = self.model_data();
         if x.len() < 2 {
             return Ok(None);
         }
-        let (kx, ky): (Vec<Vec<f64>>, Vec<f64>) = self
-            .config
-            .schedule
-            .keep(&x, &y)
-            .into_iter()
-            .map(|i| (x[i].clone(), y[i]))
-            .unzip();
+        let (kx, ky) = self.config.schedule.kept(&x, &y);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
-        Ok(Some(Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?))
+        Ok(Some((Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?, kx)))
     }
 
     fn predict_at(&self, unit: &[f64]) -> Result<Option<f64>, BoError> {
-        Ok(self.final_model()?.map(|gp| {
+        Ok(self.final_model()?.map(|(gp, _)| {
             let m = gp.predict(unit).mean;
             self.to_min(m) // to_min is its own inverse
         }))
@@ -427,15 +419,8 @@ impl Optimizer {
         }
         let (_, x, y) = self.model_data();
         let rec = match self.final_model()? {
-            Some(gp) => {
-                // Among the points the model holds (all of them up to the schedule's cap).
-                let x: Vec<Vec<f64>> = self
-                    .config
-                    .schedule
-                    .keep(&x, &y)
-                    .into_iter()
-                    .map(|i| x[i].clone())
-                    .collect();
+            // Among the points the model holds.
+            Some((gp, x)) => {
                 let means = gp.predict_many(&x);
                 let (i, m) = means
                     .iter()

@@ -62,34 +62,35 @@ fn golden_bytes_decode_to_the_samples() {
     }
 }
 
-#[test]
-fn run_started_v1_decodes_with_no_arm_and_the_default_heap_seed() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/run_started.v1.bin");
+/// The event a schema-v1 fixture decodes to, and today's sample of its type.
+fn v1_and_sample(ty: EventType) -> (engram_events::Event, engram_events::Event) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(format!("{}.v1.bin", ty.name()));
     let golden = std::fs::read(&path).unwrap();
     let record = envelope::decode(SEQ, &golden).unwrap();
-    let mut expected = samples::samples()
+    let sample = samples::samples()
         .into_iter()
-        .find(|e| e.event_type() == EventType::RunStarted)
+        .find(|e| e.event_type() == ty)
         .unwrap();
+    (record.event, sample)
+}
+
+#[test]
+fn run_started_v1_decodes_with_no_arm_and_the_default_heap_seed() {
+    let (decoded, mut expected) = v1_and_sample(EventType::RunStarted);
     if let engram_events::Event::RunStarted(s) = &mut expected {
         s.arm = String::new();
         s.heap_seed = engram_events::RunStarted::default_heap_seed(s.seed);
     }
-    assert_eq!(record.event, expected);
+    assert_eq!(decoded, expected);
 }
 
 #[test]
 fn object_observed_v1_decodes_with_its_size_unknown() {
-    let path =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/object_observed.v1.bin");
-    let golden = std::fs::read(&path).unwrap();
-    let record = envelope::decode(SEQ, &golden).unwrap();
-    let mut expected = samples::samples()
-        .into_iter()
-        .find(|e| e.event_type() == EventType::ObjectObserved)
-        .unwrap();
+    let (decoded, mut expected) = v1_and_sample(EventType::ObjectObserved);
     if let engram_events::Event::ObjectObserved(o) = &mut expected {
         o.size_m = None;
     }
-    assert_eq!(record.event, expected);
+    assert_eq!(decoded, expected);
 }

@@ -77,6 +77,18 @@ pub fn validate(points: &[[f32; 3]]) -> Result<(), CloudError> {
     Ok(())
 }
 
+/// The mean of a non-empty cloud's points.
+fn centroid(points: &[[f32; 3]]) -> [f64; 3] {
+    let n = points.len() as f64;
+    let mut c = [0.0f64; 3];
+    for p in points {
+        for k in 0..3 {
+            c[k] += f64::from(p[k]) / n;
+        }
+    }
+    c
+}
+
 /// The size of a cloud in its own units: the RMS distance of its points to their
 /// centroid. What [`normalise`] removes, so similarity can weigh it back in (see
 /// `compare::with_size`). `None` for an empty, degenerate or non-finite cloud.
@@ -85,12 +97,7 @@ pub fn size(points: &[[f32; 3]]) -> Option<f32> {
         return None;
     }
     let n = points.len() as f64;
-    let mut c = [0.0f64; 3];
-    for p in points {
-        for k in 0..3 {
-            c[k] += f64::from(p[k]) / n;
-        }
-    }
+    let c = centroid(points);
     let ms: f64 = points
         .iter()
         .map(|p| {
@@ -107,13 +114,7 @@ pub fn size(points: &[[f32; 3]]) -> Option<f32> {
 /// Centres the cloud on its centroid and scales it into the unit sphere.
 pub fn normalise(points: &[[f32; 3]]) -> Result<Vec<[f32; 3]>, CloudError> {
     validate(points)?;
-    let n = points.len() as f64;
-    let mut c = [0.0f64; 3];
-    for p in points {
-        for k in 0..3 {
-            c[k] += f64::from(p[k]) / n;
-        }
-    }
+    let c = centroid(points);
     let r = points
         .iter()
         .map(|p| {
