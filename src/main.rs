@@ -76,6 +76,9 @@ enum Command {
     Similarity(cmd::similarity::Command),
     /// Write a small synthetic session into the log and read its memories back.
     Demo(cmd::demo::Args),
+    /// Several cells learn as one: this cell's log replicated over NATS JetStream.
+    #[command(subcommand)]
+    Fleet(cmd::fleet::Command),
 }
 
 /// Joins the bus domain, then hands the command to its module.
@@ -97,6 +100,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Sim(c) => cmd::sim::run(c),
         Command::Similarity(c) => cmd::similarity::run(data, c),
         Command::Demo(a) => cmd::demo::run(data, a),
+        Command::Fleet(c) => cmd::fleet::run(data, c),
     }
 }
 

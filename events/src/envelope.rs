@@ -10,12 +10,20 @@
 //!     16     n  payload
 //!   16+n     4  crc           CRC-32C (LE) of seq as BE u64, then bytes 0..16+n
 //! ```
+//! A record replicated from another cell sets the format's high bit ([`ORIGIN_FLAG`]):
+//! its `n` bytes then start with the origin block — cell name length u8, the name,
+//! the seq in that cell's log u64 LE, that cell's recorded_at µs u64 LE — before the
+//! payload. A cell's own records never carry one, so every older log reads unchanged.
 //! The checksum covers the record's sequence number, so a record that is valid but
 //! stored under the wrong key is caught too.
 
 use crate::codec::{BincodeCodec, Codec};
 use crate::event::{Event, EventType};
+use crate::origin::Origin;
 use crate::validate::ValidationError;
+
+/// The format byte's flag for a record that carries an [`Origin`] block.
+pub const ORIGIN_FLAG: u8 = 0x80;
 
 /// Largest payload an event may have, bytes (a 1 M-point cloud fits).
 pub const EVENT_BYTES_MAX: usize = 32 << 20;
@@ -31,6 +39,8 @@ pub struct Record {
     pub seq: u64,
     /// Wall clock when the writer appended it, µs since the Unix epoch.
     pub recorded_at_us: u64,
+    /// Where it came from, if another cell of the fleet recorded it first.
+    pub origin: Option<Origin>,
     /// The event.
     pub event: Event,
 }
@@ -55,6 +65,9 @@ pub enum EncodeError {
     /// The codec failed.
     #[error("codec: {0}")]
     Codec(String),
+    /// The origin names no valid cell.
+    #[error("origin: {0}")]
+    Origin(#[from] crate::origin::CellNameError),
 }
 
 /// Why bytes are not a valid record. Decoding never panics and never returns garbage.
@@ -85,6 +98,9 @@ pub enum DecodeError {
     /// The format byte names no known codec.
     #[error("unknown format byte {0}")]
     UnknownFormat(u8),
+    /// The format says the record carries an origin, but its origin block is malformed.
+    #[error("malformed origin block")]
+    BadOrigin,
     /// The type tag names no known event type.
     #[error("unknown event type tag {0}")]
     UnknownType(u8),
@@ -137,17 +153,41 @@ pub fn encode_with<C: Codec>(
     recorded_at_us: u64,
     event: &Event,
 ) -> Result<Vec<u8>, EncodeError> {
+    encode_full::<C>(seq, recorded_at_us, None, event)
+}
+
+/// Encodes `event` as the record at `seq`, replicated from `origin`. Validates first.
+pub fn encode_replicated(
+    seq: u64,
+    recorded_at_us: u64,
+    origin: &Origin,
+    event: &Event,
+) -> Result<Vec<u8>, EncodeError> {
+    encode_full::<BincodeCodec>(seq, recorded_at_us, Some(origin), event)
+}
+
+fn encode_full<C: Codec>(
+    seq: u64,
+    recorded_at_us: u64,
+    origin: Option<&Origin>,
+    event: &Event,
+) -> Result<Vec<u8>, EncodeError> {
     let ty = event.event_type();
     event.validate().map_err(|source| EncodeError::Invalid {
         event_type: ty.name(),
         source,
     })?;
     let mut out = Vec::with_capacity(256);
-    out.push(C::FORMAT);
+    out.push(C::FORMAT | if origin.is_some() { ORIGIN_FLAG } else { 0 });
     out.push(ty.tag());
     out.extend_from_slice(&ty.schema_version().to_le_bytes());
     out.extend_from_slice(&recorded_at_us.to_le_bytes());
     out.extend_from_slice(&[0; 4]);
+    if let Some(origin) = origin {
+        crate::origin::check_cell_name(&origin.cell)?;
+        out.reserve(origin.encoded_len());
+        origin.encode(&mut out);
+    }
     C::encode(event, &mut out)?;
     let len = out.len() - HEADER_BYTES;
     if len > EVENT_BYTES_MAX {
@@ -216,13 +256,19 @@ pub fn decode_with<C: Codec>(seq: u64, bytes: &[u8]) -> Result<Record, DecodeErr
     if stored != computed {
         return Err(DecodeError::Checksum { stored, computed });
     }
-    if bytes[0] != C::FORMAT {
+    if bytes[0] & !ORIGIN_FLAG != C::FORMAT {
         return Err(DecodeError::UnknownFormat(bytes[0]));
     }
     let ty = EventType::from_tag(bytes[1]).ok_or(DecodeError::UnknownType(bytes[1]))?;
     let version = u16::from_le_bytes([bytes[2], bytes[3]]);
     let recorded_at_us = le_u64(&bytes[4..12]);
-    let event = C::decode(ty, version, &body[HEADER_BYTES..])?;
+    let (origin, payload) = if bytes[0] & ORIGIN_FLAG != 0 {
+        let (origin, used) = Origin::decode(&body[HEADER_BYTES..]).ok_or(DecodeError::BadOrigin)?;
+        (Some(origin), &body[HEADER_BYTES + used..])
+    } else {
+        (None, &body[HEADER_BYTES..])
+    };
+    let event = C::decode(ty, version, payload)?;
     event.validate().map_err(|source| DecodeError::Invalid {
         event_type: ty.name(),
         source,
@@ -230,6 +276,7 @@ pub fn decode_with<C: Codec>(seq: u64, bytes: &[u8]) -> Result<Record, DecodeErr
     Ok(Record {
         seq,
         recorded_at_us,
+        origin,
         event,
     })
 }

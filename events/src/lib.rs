@@ -36,6 +36,7 @@
 pub mod codec;
 pub mod envelope;
 mod event;
+mod origin;
 mod space;
 mod validate;
 
@@ -46,6 +47,7 @@ pub use event::{
     KernelKind, ObjectObserved, ObjectSource, Phase, RunFinished, RunId, RunStarted, Termination,
     TransferredPoint, TrialEvaluated,
 };
+pub use origin::{check_cell_name, CellNameError, Origin, CELL_NAME_BYTES_MAX};
 pub use space::{Budget, ParamSpace, ParamSpec, SpaceDigest};
 pub use validate::{
     ValidationError, BOUND_ABS_MAX, CLOUD_POINTS_MAX, EMBEDDING_DIM_MAX, NAME_BYTES_MAX,

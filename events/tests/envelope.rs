@@ -189,6 +189,25 @@ proptest! {
     fn trials_round_trip(event in arb_trial(), seq in any::<u64>(), at in any::<u64>()) {
         let bytes = envelope::encode(seq, at, &event).unwrap();
         let rec = envelope::decode(seq, &bytes).unwrap();
-        prop_assert_eq!(rec, Record { seq, recorded_at_us: at, event });
+        prop_assert_eq!(rec, Record { seq, recorded_at_us: at, origin: None, event });
+    }
+}
+
+proptest! {
+    /// Any origin with a valid cell name survives the round trip; an invalid name is
+    /// refused before anything is encoded.
+    #[test]
+    fn replicated_records_round_trip(seq in any::<u64>(), oseq in any::<u64>(), at in any::<u64>(), name in "[A-Za-z0-9_-]{1,64}") {
+        let origin = engram_events::Origin { cell: name, seq: oseq, recorded_at_us: at };
+        let event = engram_events::Event::EmbeddingComputed(engram_events::EmbeddingComputed {
+            object: "peg".into(),
+            model_id: "m".into(),
+            vector: vec![1.0],
+        });
+        let bytes = envelope::encode_replicated(seq, at, &origin, &event).unwrap();
+        let rec = envelope::decode(seq, &bytes).unwrap();
+        prop_assert_eq!(rec.origin, Some(origin.clone()));
+        let bad = engram_events::Origin { cell: format!("{}.x", origin.cell), ..origin };
+        prop_assert!(envelope::encode_replicated(seq, at, &bad, &event).is_err());
     }
 }

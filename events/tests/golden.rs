@@ -94,3 +94,34 @@ fn object_observed_v1_decodes_with_its_size_unknown() {
     }
     assert_eq!(decoded, expected);
 }
+
+/// A record replicated from another cell: the origin block's bytes are frozen too.
+#[test]
+fn a_replicated_record_matches_its_golden_bytes_and_keeps_its_origin() {
+    let origin = engram_events::Origin {
+        cell: "cell-2".into(),
+        seq: 40,
+        recorded_at_us: RECORDED_AT_US - 1_000,
+    };
+    let event = samples::samples()
+        .into_iter()
+        .find(|e| e.event_type() == EventType::TrialEvaluated)
+        .unwrap();
+    let bytes = envelope::encode_replicated(SEQ, RECORDED_AT_US, &origin, &event).unwrap();
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden/replicated.trial_evaluated.v1.bin");
+    if std::env::var_os("ENGRAM_BLESS").is_some() {
+        std::fs::write(&path, &bytes).unwrap();
+    }
+    let golden =
+        std::fs::read(&path).unwrap_or_else(|e| panic!("missing fixture {}: {e}", path.display()));
+    assert_eq!(bytes, golden);
+    assert_eq!(golden[0], 1 | envelope::ORIGIN_FLAG);
+    let record = envelope::decode(SEQ, &golden).unwrap();
+    assert_eq!(record.origin, Some(origin));
+    assert_eq!(record.event, event);
+    // A damaged origin block fails the checksum, like any other byte.
+    let mut bad = golden.clone();
+    bad[17] ^= 0x01;
+    assert!(envelope::decode(SEQ, &bad).is_err());
+}

@@ -38,6 +38,14 @@ pub enum Command {
         /// --parallel send several).
         #[arg(long, default_value_t = 1, value_name = "N")]
         robots: usize,
+        /// Serve the fleet this data directory joined (`engram fleet join`) instead of
+        /// the bus: trials farmed by any cell's `engram life --evaluator fleet`.
+        #[arg(long)]
+        fleet: bool,
+        /// The robot kind served to the fleet (a subject token): cells farm trials to
+        /// evaluators of one kind (`sim` is the simulated cell).
+        #[arg(long, default_value = "sim", value_name = "KIND")]
+        kind: String,
     },
     /// The similarity actor: registers clouds from `engram/vision/cloud` in the semantic
     /// memory of --data (with its memory actor, the log's single writer) and answers
@@ -59,6 +67,8 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
             external,
             trial_timeout,
             robots,
+            fleet,
+            kind,
         } => {
             anyhow::ensure!((1..=64).contains(&robots), "--robots must be 1 to 64");
             let backend = match external {
@@ -68,6 +78,9 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
                 },
                 None => Backend::Sim(engram_sim::eval::SimConfig::default()),
             };
+            if fleet {
+                return fleet_evaluator(data, backend, robots, &kind);
+            }
             evaluator(backend, robots)
         }
         Command::Similarity {
@@ -114,6 +127,58 @@ fn evaluator(backend: Backend, robots: usize) -> anyhow::Result<ExitCode> {
     serve_until_stopped(&system, vec![arbiter]);
     drop(addr);
     system.block_on(robots.stop(engram_robot_actor::STOP_TIMEOUT));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `engram actor evaluator --fleet`: answers the fleet's trials of one robot kind with
+/// this host's robots, until stopped.
+fn fleet_evaluator(
+    data: &Path,
+    backend: Backend,
+    robots: usize,
+    kind: &str,
+) -> anyhow::Result<ExitCode> {
+    let config = super::fleet::joined(data)?;
+    let system = actix_rt::System::new();
+    let workers = robots;
+    let robots = engram_robot_actor::start(backend, robots);
+    let addr = robots.addr.clone();
+    let space = grasp_space();
+    let dim = space.params.len();
+    println!(
+        "evaluator ready: answering {} for fleet {} as cell {} (Ctrl-C to stop)",
+        engram_fleet::trials::trial_subject(&config.fleet, kind),
+        config.fleet,
+        config.cell
+    );
+    let evaluate = move |job: engram_fleet::trials::TrialJob| {
+        let (addr, space) = (addr.clone(), space.clone());
+        async move {
+            let grasp = engram_robot_actor::Grasp {
+                params: space.to_physical(&job.unit_params),
+                object: job.object,
+                run: job.run,
+                trial: job.iteration,
+                unit_params: job.unit_params,
+                attempts: job.attempts,
+                seed: job.seed,
+            };
+            match addr.send(grasp).await {
+                Ok(g) => g.evaluation,
+                Err(e) => engram_events::Evaluation::failed(format!("the robot is gone: {e}")),
+            }
+        }
+    };
+    let served = system.block_on(engram_fleet::trials::serve(
+        &config,
+        kind,
+        dim,
+        workers,
+        evaluate,
+        progress::stop_flag(),
+    ))?;
+    system.block_on(robots.stop(engram_robot_actor::STOP_TIMEOUT));
+    eprintln!("served {served} trials");
     Ok(ExitCode::SUCCESS)
 }
 

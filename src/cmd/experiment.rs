@@ -233,6 +233,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         comparer,
         json: false,
         local_evaluator: true,
+        farm: None,
         listen_vision: false,
         trial_timeout: Duration::from_secs(600),
         jobs,

@@ -71,6 +71,10 @@ pub struct Args {
     /// Runs of one part driven at once (each exactly as it would be alone).
     #[arg(long, default_value_t = 1, value_name = "N")]
     jobs: usize,
+    /// Take part in the fleet this data directory joined (`engram fleet join`): publish
+    /// every record, learn from the other cells' (their parts and runs are known here).
+    #[arg(long)]
+    fleet: bool,
 }
 
 /// Whether a new part starts from a similar part's parameters.
@@ -107,6 +111,9 @@ pub enum EvaluatorArg {
     Local,
     /// By an `engram actor evaluator` running elsewhere.
     Remote,
+    /// By the fleet's evaluators (`engram actor evaluator --fleet` on any host):
+    /// needs `--fleet`.
+    Fleet,
 }
 
 /// What a life does when `--parts`, `--budget` and `--attempts` are not given.
@@ -150,6 +157,8 @@ pub struct Setup {
     /// Run an evaluator (and the simulated robot) in this process; otherwise one must
     /// be running elsewhere (`engram actor evaluator`).
     pub local_evaluator: bool,
+    /// With a local evaluator: its robots send every trial to the fleet's evaluators.
+    pub farm: Option<Arc<engram_fleet::trials::FarmClient>>,
     /// Register clouds published on `engram/vision/cloud` while the life runs.
     pub listen_vision: bool,
     /// How long to wait for an evaluator's answer.
@@ -189,6 +198,25 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         })
         .collect();
     let budget = args.budget.unwrap_or(defaults.budget);
+    let farm = match args.evaluator {
+        EvaluatorArg::Fleet => {
+            anyhow::ensure!(
+                args.fleet,
+                "--evaluator fleet takes part in the fleet: add --fleet"
+            );
+            let config = super::fleet::joined(data)?;
+            // Three tries within the trial timeout: a vanished evaluator's trial goes
+            // to another in time.
+            let client = engram_fleet::trials::FarmClient::connect(
+                &config,
+                "sim",
+                args.trial_timeout / 3,
+                3,
+            )?;
+            Some(Arc::new(client))
+        }
+        _ => None,
+    };
     let setup = Setup {
         config: LifeConfig {
             steps,
@@ -198,12 +226,40 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         },
         comparer: args.compare.comparer(data)?,
         json: args.json,
-        local_evaluator: matches!(args.evaluator, EvaluatorArg::Local),
+        local_evaluator: !matches!(args.evaluator, EvaluatorArg::Remote),
+        farm,
         listen_vision: args.vision,
         trial_timeout: args.trial_timeout,
         jobs: args.jobs,
     };
-    live(super::open(data)?, setup)
+    let store = super::open(data)?;
+    let replicator = match args.fleet {
+        true => Some(super::fleet::start_for(data, &store)?),
+        false => None,
+    };
+    if let Some(r) = &replicator {
+        // Learn what the fleet knows before the first step plans its sources.
+        if !r.wait_in_sync(&store, Duration::from_secs(10)) {
+            tracing::warn!("fleet: not in sync after 10 s; the life starts with what it has");
+        }
+    }
+    let code = live(store.clone(), setup);
+    if let Some(replicator) = replicator {
+        // Publish what the life recorded before leaving, if the servers are there.
+        let in_sync = replicator.wait_in_sync(&store, Duration::from_secs(10));
+        let stats = replicator.stop()?;
+        eprintln!(
+            "fleet: published {}, received {}{}",
+            stats.published,
+            stats.received,
+            if in_sync {
+                ""
+            } else {
+                " (not in sync: `engram fleet sync` later)"
+            }
+        );
+    }
+    code
 }
 
 /// The catalogue cloud of a part of the simulated cell, if it has one.
@@ -223,7 +279,20 @@ pub fn live(store: Store, args: Setup) -> anyhow::Result<ExitCode> {
         store,
         similarity: Some((args.comparer, listen)),
         evaluator: args.local_evaluator.then(|| LocalEvaluator {
-            backend: Backend::Sim(SimConfig::default()),
+            backend: match args.farm.clone() {
+                None => Backend::Sim(SimConfig::default()),
+                Some(farm) => Backend::Function(Arc::new(move |g: &engram_robot_actor::Grasp| {
+                    farm.evaluate(engram_fleet::trials::TrialJob {
+                        cell: String::new(),
+                        object: g.object.clone(),
+                        run: g.run,
+                        iteration: g.trial,
+                        unit_params: g.unit_params.clone(),
+                        attempts: g.attempts,
+                        seed: g.seed,
+                    })
+                })),
+            },
             robots: args.jobs.max(1) * args.config.plan.parallel as usize,
             space: args.config.plan.space.clone(),
         }),
@@ -311,7 +380,11 @@ fn summary(procedural: &ProceduralMemory, config: &LifeConfig, report: &LifeRepo
     }
     let space = config.plan.space.digest();
     for name in parts {
-        let entries: Vec<_> = procedural.ranked_in(name, space).collect();
+        // This cell's runs (a fleet's other cells report their own).
+        let entries: Vec<_> = procedural
+            .ranked_in(name, space)
+            .filter(|e| e.cell.is_none())
+            .collect();
         let mean = (!entries.is_empty())
             .then(|| entries.iter().map(|e| e.final_mean).sum::<f64>() / entries.len() as f64);
         let from: Vec<String> = report

@@ -191,6 +191,7 @@ pub fn procedural(store: &Store, object: Option<&str>, as_json: bool) -> anyhow:
                     "object": name,
                     "rank": rank + 1,
                     "run": e.run,
+                    "cell": e.cell,
                     "seq": e.seq,
                     "final_mean": e.final_mean,
                     "final_sd": e.final_sd,
@@ -203,7 +204,10 @@ pub fn procedural(store: &Store, object: Option<&str>, as_json: bool) -> anyhow:
                 table.row(vec![
                     name.clone(),
                     (rank + 1).to_string(),
-                    e.run.to_string(),
+                    match &e.cell {
+                        None => e.run.to_string(),
+                        Some(cell) => format!("{cell}:{}", e.run),
+                    },
                     num(Some(e.final_mean), 1),
                     num(e.final_sd, 1),
                     e.final_count.to_string(),

@@ -5,6 +5,7 @@ pub mod actor;
 pub mod args;
 pub mod demo;
 pub mod experiment;
+pub mod fleet;
 pub mod life;
 pub mod log;
 pub mod memory;

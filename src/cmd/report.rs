@@ -276,12 +276,14 @@ pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
 }
 
 /// `engram report`: reads the whole log in `data`, writes the figures and `report.md`
-/// into `--out`.
+/// into `--out`. It reports this cell's own runs: records replicated from other cells
+/// of a fleet (run ids are per cell) are left to those cells' reports.
 pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     let store = super::open(data)?;
     let out = args.out.as_path();
     let events: Vec<Event> = store
         .read_from(0)
+        .filter(|r| r.as_ref().map_or(true, |r| r.origin.is_none()))
         .map(|r| r.map(|r| r.event))
         .collect::<Result<_, _>>()
         .context("reading the log")?;

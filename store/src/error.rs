@@ -68,6 +68,17 @@ pub enum StoreError {
         #[source]
         source: std::io::Error,
     },
+    /// A replicated record does not follow the last record of its cell held here:
+    /// some of that cell's records are missing before it. Nothing was appended.
+    #[error("records of cell {cell:?} are missing: this log holds its records up to seq {held:?}, the one received follows seq {prev:?}")]
+    OriginGap {
+        /// The origin cell.
+        cell: String,
+        /// The seq of its last record held here.
+        held: Option<u64>,
+        /// The seq the received record names as its predecessor.
+        prev: Option<u64>,
+    },
     /// A line of a JSON-lines file is not a valid event record; nothing was imported.
     #[error("line {line}: {reason}")]
     BadLine {

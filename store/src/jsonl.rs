@@ -4,6 +4,8 @@
 //! ```text
 //! {"seq":12,"type":"trial_evaluated","schema":1,"recorded_at":"2026-12-14T16:07:32.123456Z","payload":{…}}
 //! ```
+//! A record replicated from another cell of the fleet also carries
+//! `"origin":{"cell":"cell-2","seq":40,"recorded_at":"…"}` after `recorded_at`.
 //! `type` is the snake_case event name, `schema` its payload version, `recorded_at`
 //! RFC 3339 UTC with µs, `payload` the event's fields (trial payloads carry `run` and
 //! `iteration`, run payloads carry `run`). This format is stable: fields are only added.
@@ -11,7 +13,7 @@
 use std::io::{BufRead, Write};
 use std::time::{Duration, UNIX_EPOCH};
 
-use engram_events::{Event, EventType, Record};
+use engram_events::{Event, EventType, Origin, Record};
 use serde::{Deserialize, Serialize};
 
 use crate::error::StoreError;
@@ -24,7 +26,16 @@ struct LineOut<'a> {
     ty: &'static str,
     schema: u16,
     recorded_at: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    origin: Option<OriginLine>,
     payload: Payload<'a>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct OriginLine {
+    cell: String,
+    seq: u64,
+    recorded_at: String,
 }
 
 #[derive(Serialize)]
@@ -44,7 +55,22 @@ struct LineIn {
     ty: String,
     schema: u16,
     recorded_at: String,
+    #[serde(default)]
+    origin: Option<OriginLine>,
     payload: serde_json::Value,
+}
+
+/// One parsed JSON line: the record's fields as exported.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    /// The seq in the exported log.
+    pub seq: u64,
+    /// When it was recorded there, µs since the epoch.
+    pub recorded_at_us: u64,
+    /// Its origin, if another cell recorded it first.
+    pub origin: Option<Origin>,
+    /// The (validated) event.
+    pub event: Event,
 }
 
 /// Formats µs since the epoch as RFC 3339 UTC with µs precision.
@@ -74,14 +100,19 @@ pub fn to_line(record: &Record) -> String {
         ty: ty.name(),
         schema: ty.schema_version(),
         recorded_at: format_time(record.recorded_at_us),
+        origin: record.origin.as_ref().map(|o| OriginLine {
+            cell: o.cell.clone(),
+            seq: o.seq,
+            recorded_at: format_time(o.recorded_at_us),
+        }),
         payload,
     };
     // Serialising plain structs of finite numbers and strings cannot fail.
     serde_json::to_string(&line).unwrap_or_default()
 }
 
-/// Parses one JSON line into its seq, recorded time and (validated) event.
-pub fn from_line(line: &str) -> Result<(u64, u64, Event), String> {
+/// Parses one JSON line into its seq, recorded time, origin and (validated) event.
+pub fn from_line(line: &str) -> Result<Line, String> {
     let raw: LineIn = serde_json::from_str(line).map_err(|e| e.to_string())?;
     let ty = EventType::from_name(&raw.ty).ok_or_else(|| format!("unknown type {:?}", raw.ty))?;
     if !ty.schema_versions().contains(&raw.schema) {
@@ -109,7 +140,23 @@ pub fn from_line(line: &str) -> Result<(u64, u64, Event), String> {
     event
         .validate()
         .map_err(|e| format!("invalid {} event: {e}", raw.ty))?;
-    Ok((raw.seq, parse_time(&raw.recorded_at)?, event))
+    let origin = match raw.origin {
+        None => None,
+        Some(o) => {
+            engram_events::check_cell_name(&o.cell).map_err(|e| format!("origin: {e}"))?;
+            Some(Origin {
+                cell: o.cell,
+                seq: o.seq,
+                recorded_at_us: parse_time(&o.recorded_at)?,
+            })
+        }
+    };
+    Ok(Line {
+        seq: raw.seq,
+        recorded_at_us: parse_time(&raw.recorded_at)?,
+        origin,
+        event,
+    })
 }
 
 /// Writes the records in `range` as JSON lines; returns how many were written.
@@ -138,7 +185,7 @@ pub fn export(
 /// that would merge into what the log already holds: a run id the log already uses
 /// (importing the same export twice), or an object the log knows with another cloud.
 pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>, StoreError> {
-    let (runs, objects) = store.with_memories(|m| {
+    let (runs, objects, held) = store.with_memories(|m| {
         let runs: std::collections::BTreeSet<u64> = m.episodic().runs().keys().copied().collect();
         let objects: std::collections::BTreeMap<String, Option<u64>> = m
             .semantic()
@@ -146,7 +193,13 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
             .iter()
             .map(|(name, e)| (name.clone(), e.cloud_digest))
             .collect();
-        (runs, objects)
+        let held: std::collections::BTreeMap<String, u64> = m
+            .replication()
+            .cells()
+            .iter()
+            .map(|(cell, p)| (cell.clone(), p.last_seq))
+            .collect();
+        (runs, objects, held)
     })?;
     let mut events = Vec::new();
     let mut started_here = std::collections::BTreeSet::new();
@@ -164,14 +217,27 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
             line: line_no,
             reason,
         };
-        let (seq, at, event) = from_line(&line).map_err(bad)?;
+        let Line {
+            seq,
+            recorded_at_us: at,
+            origin,
+            event,
+        } = from_line(&line).map_err(bad)?;
         if let Some(prev) = previous {
             if seq != prev + 1 {
                 return Err(bad(format!("seq {seq} does not follow seq {prev}")));
             }
         }
         previous = Some(seq);
-        if let Some(run) = event.run() {
+        if let Some(o) = &origin {
+            if held.get(&o.cell).is_some_and(|last| o.seq <= *last) {
+                return Err(bad(format!(
+                    "record {} of cell {:?} is already in this log; nothing was imported",
+                    o.seq, o.cell
+                )));
+            }
+        }
+        if let Some(run) = event.run().filter(|_| origin.is_none()) {
             if runs.contains(&run) {
                 return Err(bad(format!(
                     "run {run} is already in this log (is this export imported already?); nothing was imported"
@@ -179,7 +245,7 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
             }
         }
         if let Event::RunStarted(e) = &event {
-            if !started_here.insert(e.run) {
+            if !started_here.insert((origin.as_ref().map(|o| o.cell.clone()), e.run)) {
                 return Err(bad(format!(
                     "run {} starts twice in this file; nothing was imported",
                     e.run
@@ -196,8 +262,11 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
                 }
             }
         }
-        events.push((at, event));
+        events.push((at, origin, event));
     }
-    let stamped: Vec<(u64, &Event)> = events.iter().map(|(at, e)| (*at, e)).collect();
-    store.append_stamped(&stamped)
+    let records: Vec<(u64, Option<&Origin>, &Event)> = events
+        .iter()
+        .map(|(at, o, e)| (*at, o.as_ref(), e))
+        .collect();
+    store.append_records(&records)
 }

@@ -43,6 +43,7 @@ pub mod jsonl;
 mod log;
 mod memory;
 mod projection;
+mod replication;
 pub mod salvage;
 pub mod snapshot;
 mod verify;
@@ -55,4 +56,5 @@ pub use memory::{
     SemanticMemory, StoredEmbedding,
 };
 pub use projection::{Caught, Projection};
+pub use replication::{OriginProgress, Replicated, ReplicatedAppend, ReplicationLedger};
 pub use verify::VerifyReport;

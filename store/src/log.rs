@@ -5,12 +5,13 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use engram_events::{envelope, Event, Record, RunId, TrialEvaluated};
+use engram_events::{envelope, Event, Origin, Record, RunId, TrialEvaluated};
 
 use crate::acked::Acked;
 use crate::error::StoreError;
 use crate::memory::Memories;
 use crate::projection::{Caught, Projection};
+use crate::replication::{Replicated, ReplicatedAppend};
 
 /// Name of the sled tree holding the log.
 const LOG_TREE: &str = "log";
@@ -140,6 +141,7 @@ impl StoreBuilder {
             episodic: load_snapshot(&db)?,
             procedural: load_snapshot(&db)?,
             semantic: load_snapshot(&db)?,
+            replication: load_snapshot(&db)?,
         };
         let store = Store {
             inner: Arc::new(Inner {
@@ -267,6 +269,77 @@ impl Store {
 
     /// Appends events with the `recorded_at` times given (import keeps the originals).
     pub fn append_stamped(&self, events: &[(u64, &Event)]) -> Result<Range<u64>, StoreError> {
+        let records: Vec<(u64, Option<&Origin>, &Event)> =
+            events.iter().map(|(at, e)| (*at, None, *e)).collect();
+        self.append_records(&records)
+    }
+
+    /// Appends records that other cells of the fleet recorded first, atomically with
+    /// one flush, keeping their origins. Each enters the log exactly once: a record of
+    /// an origin seq this log holds already is skipped (counted as a duplicate), and
+    /// one whose predecessor is not the last record of its cell held here is refused
+    /// ([`StoreError::OriginGap`]) with nothing appended. Their `recorded_at` here is
+    /// the time of this append; the origin keeps the time the origin recorded them.
+    pub fn append_replicated(
+        &self,
+        records: &[Replicated],
+    ) -> Result<ReplicatedAppend, StoreError> {
+        // The memories' lock serialises replicated appends, so the check of each
+        // origin's position and the append that moves it cannot interleave with another.
+        let mut memories = lock(&self.inner.memories);
+        self.catch_up_ledger(&mut memories)?;
+        let mut held: std::collections::BTreeMap<&str, Option<u64>> = Default::default();
+        let mut fresh = Vec::with_capacity(records.len());
+        let mut duplicates = 0;
+        for r in records {
+            let last = held.entry(r.origin.cell.as_str()).or_insert_with(|| {
+                memories
+                    .replication()
+                    .cell(&r.origin.cell)
+                    .map(|p| p.last_seq)
+            });
+            if last.is_some_and(|l| r.origin.seq <= l) {
+                duplicates += 1;
+                continue;
+            }
+            if r.prev != *last || r.prev.is_some_and(|p| p >= r.origin.seq) {
+                return Err(StoreError::OriginGap {
+                    cell: r.origin.cell.clone(),
+                    held: *last,
+                    prev: r.prev,
+                });
+            }
+            *last = Some(r.origin.seq);
+            fresh.push(r);
+        }
+        let at = (self.inner.clock)();
+        let batch: Vec<(u64, Option<&Origin>, &Event)> = fresh
+            .iter()
+            .map(|r| (at, Some(&r.origin), &r.event))
+            .collect();
+        let seqs = self.append_records(&batch)?;
+        self.catch_up_ledger(&mut memories)?;
+        Ok(ReplicatedAppend { seqs, duplicates })
+    }
+
+    /// Brings only the replication ledger to the end of the log (the memories follow
+    /// lazily, at their next query: re-persisting them on every replicated batch would
+    /// make a long catch-up quadratic).
+    fn catch_up_ledger(&self, memories: &mut Memories) -> Result<(), StoreError> {
+        for record in self.read_from(memories.replication.next_seq) {
+            memories.replication.offer(&record?);
+        }
+        Ok(())
+    }
+
+    pub(crate) fn append_records(
+        &self,
+        events: &[(u64, Option<&Origin>, &Event)],
+    ) -> Result<Range<u64>, StoreError> {
+        if events.is_empty() {
+            let next = lock(&self.inner.writer).next_seq;
+            return Ok(next..next);
+        }
         let mut writer = lock(&self.inner.writer);
         if let Some(why) = &writer.poisoned {
             return Err(StoreError::Poisoned(why.clone()));
@@ -277,9 +350,12 @@ impl Store {
         let mut batch = sled::Batch::default();
         let mut block = Vec::new();
         let (mut block_start, mut block_len) = (first, 0usize);
-        for (i, (at, event)) in events.iter().enumerate() {
+        for (i, (at, origin, event)) in events.iter().enumerate() {
             let seq = first + i as u64;
-            let bytes = envelope::encode(seq, *at, event)?;
+            let bytes = match origin {
+                None => envelope::encode(seq, *at, event)?,
+                Some(origin) => envelope::encode_replicated(seq, *at, origin, event)?,
+            };
             if block_len > 0
                 && (block_len == BLOCK_EVENTS_MAX || block.len() + bytes.len() > BLOCK_BYTES_MAX)
             {
@@ -352,6 +428,26 @@ impl Store {
         }
     }
 
+    /// Waits until the log's next seq is past `next` (a record at `next` exists) or
+    /// `timeout` passes; returns the next seq then.
+    pub fn wait_past(&self, next: u64, timeout: Duration) -> u64 {
+        let deadline = Instant::now() + timeout;
+        let inner = &self.inner;
+        let mut committed = lock(&inner.committed);
+        while *committed <= next {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            committed = inner
+                .wake
+                .wait_timeout(committed, left)
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+        *committed
+    }
+
     /// A live cursor over records from `from` on, that waits for new appends.
     pub fn subscribe(&self, from: u64) -> Subscription {
         Subscription {
@@ -389,7 +485,7 @@ impl Store {
         let before = memories.positions();
         for record in self.read_from(memories.min_next_seq()) {
             let record = record?;
-            memories.offer(record.seq, &record.event);
+            memories.offer(&record);
         }
         if memories.positions() != before {
             self.persist(memories)?;
@@ -401,6 +497,7 @@ impl Store {
         self.put_snapshot(&m.episodic)?;
         self.put_snapshot(&m.procedural)?;
         self.put_snapshot(&m.semantic)?;
+        self.put_snapshot(&m.replication)?;
         Ok(())
     }
 
@@ -458,11 +555,12 @@ impl Store {
 }
 
 impl Memories {
-    fn positions(&self) -> [u64; 3] {
+    fn positions(&self) -> [u64; 4] {
         [
             self.episodic.next_seq,
             self.procedural.next_seq,
             self.semantic.next_seq,
+            self.replication.next_seq,
         ]
     }
 }

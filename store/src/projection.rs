@@ -1,7 +1,7 @@
 //! Projections: pure folds over the log, persisted as snapshots with their position.
 
 use bincode::{Decode, Encode};
-use engram_events::Event;
+use engram_events::Record;
 
 /// A read model derived from the log by folding events in sequence order.
 ///
@@ -13,8 +13,9 @@ pub trait Projection: Default + Clone + PartialEq + Encode + Decode<()> {
     /// Version of the snapshot layout; a snapshot of another version is rebuilt.
     const VERSION: u32;
 
-    /// Folds one event into the state.
-    fn apply(&mut self, seq: u64, event: &Event);
+    /// Folds one record (its seq, its origin if another cell recorded it, the event)
+    /// into the state.
+    fn apply(&mut self, record: &Record);
 }
 
 /// A projection together with the seq of the next event it has not yet applied.
@@ -29,11 +30,11 @@ pub struct Caught<P> {
 const SNAPSHOT_CONFIG: bincode::config::Configuration = bincode::config::standard();
 
 impl<P: Projection> Caught<P> {
-    /// Applies the record at `seq` unless it was applied already.
-    pub(crate) fn offer(&mut self, seq: u64, event: &Event) {
-        if seq >= self.next_seq {
-            self.state.apply(seq, event);
-            self.next_seq = seq + 1;
+    /// Applies the record unless it was applied already.
+    pub(crate) fn offer(&mut self, record: &Record) {
+        if record.seq >= self.next_seq {
+            self.state.apply(record);
+            self.next_seq = record.seq + 1;
         }
     }
 

@@ -69,7 +69,7 @@ fn scan(bytes: &[u8], bound: u64, out: &mut BTreeMap<u64, Record>) {
     let mut guess = out.keys().next_back().map_or(0, |s| s + 1);
     let mut i = 0;
     while i + HEADER_BYTES + TRAILER_BYTES <= bytes.len() {
-        let plausible = bytes[i] == 1
+        let plausible = bytes[i] & !envelope::ORIGIN_FLAG == 1
             && EventType::from_tag(bytes[i + 1]).is_some_and(|t| {
                 t.schema_versions()
                     .contains(&u16::from_le_bytes([bytes[i + 2], bytes[i + 3]]))

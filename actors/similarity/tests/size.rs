@@ -38,7 +38,12 @@ fn memory(comparer: &Comparer, parts: &[(&str, Vec<[f32; 3]>, bool)]) -> Semanti
     for (name, raw, sized) in parts {
         let size = sized.then(|| cloud::size(raw)).flatten();
         for e in registration::events(comparer, name, raw, size, ObjectSource::Catalogue).unwrap() {
-            semantic.apply(seq, &e);
+            semantic.apply(&engram_events::Record {
+                seq,
+                recorded_at_us: 0,
+                origin: None,
+                event: e.clone(),
+            });
             seq += 1;
             if let Event::ObjectObserved(o) = &e {
                 assert_eq!(o.size_m, size);

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use bincode::{Decode, Encode};
-use engram_events::{Event, RunId, SpaceDigest};
+use engram_events::{Event, Record, RunId, SpaceDigest};
 
 use crate::projection::Projection;
 
@@ -28,16 +28,24 @@ pub struct EpisodicRun {
 /// Every trial of every run, indexed by run and by object.
 ///
 /// The memory holds sequence numbers, not copies: the trial events themselves stay in
-/// the log, which is the only truth (`Store::trials` resolves them).
+/// the log, which is the only truth (`Store::trials` resolves them). This cell's own
+/// runs are keyed by their id; runs replicated from other cells of the fleet by
+/// (cell, id), since every cell numbers its runs from 0 — they are never resumed here.
 #[derive(Debug, Clone, PartialEq, Default, Encode, Decode)]
 pub struct EpisodicMemory {
     runs: BTreeMap<RunId, EpisodicRun>,
+    foreign: BTreeMap<(String, RunId), EpisodicRun>,
 }
 
 impl EpisodicMemory {
-    /// All runs, by id.
+    /// This cell's own runs, by id.
     pub fn runs(&self) -> &BTreeMap<RunId, EpisodicRun> {
         &self.runs
+    }
+
+    /// The runs replicated from other cells, by (cell, run id there).
+    pub fn foreign_runs(&self) -> &BTreeMap<(String, RunId), EpisodicRun> {
+        &self.foreign
     }
 
     /// One run.
@@ -71,28 +79,36 @@ impl EpisodicMemory {
         self.runs.keys().next_back().map_or(0, |last| last + 1)
     }
 
-    /// Total number of trials.
+    /// Total number of trials, this cell's and the fleet's.
     pub fn trial_count(&self) -> usize {
-        self.runs.values().map(|r| r.trial_seqs.len()).sum()
+        self.runs
+            .values()
+            .chain(self.foreign.values())
+            .map(|r| r.trial_seqs.len())
+            .sum()
     }
 }
 
 impl Projection for EpisodicMemory {
     const NAME: &'static str = "episodic";
-    const VERSION: u32 = 2;
+    const VERSION: u32 = 3;
 
-    fn apply(&mut self, seq: u64, event: &Event) {
-        match event {
+    fn apply(&mut self, record: &Record) {
+        let seq = record.seq;
+        let Some(id) = record.event.run() else { return };
+        let run = match &record.origin {
+            None => self.runs.entry(id).or_default(),
+            Some(origin) => self.foreign.entry((origin.cell.clone(), id)).or_default(),
+        };
+        match &record.event {
             Event::RunStarted(e) => {
-                let run = self.runs.entry(e.run).or_default();
                 run.object = Some(e.object.clone());
                 run.started_seq = Some(seq);
                 run.space = Some(e.space.digest());
                 run.arm = e.arm.clone();
             }
-            Event::TrialEvaluated(e) => self.runs.entry(e.run).or_default().trial_seqs.push(seq),
+            Event::TrialEvaluated(_) => run.trial_seqs.push(seq),
             Event::RunFinished(e) => {
-                let run = self.runs.entry(e.run).or_default();
                 run.finished_seq = Some(seq);
                 run.object.get_or_insert_with(|| e.object.clone());
             }

@@ -9,6 +9,7 @@ pub use procedural::{ProceduralEntry, ProceduralMemory};
 pub use semantic::{SemanticEntry, SemanticMemory, StoredEmbedding};
 
 use crate::projection::Caught;
+use crate::replication::ReplicationLedger;
 
 /// The three memories, each with its own position in the log.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -16,6 +17,7 @@ pub struct Memories {
     pub(crate) episodic: Caught<EpisodicMemory>,
     pub(crate) procedural: Caught<ProceduralMemory>,
     pub(crate) semantic: Caught<SemanticMemory>,
+    pub(crate) replication: Caught<ReplicationLedger>,
 }
 
 impl Memories {
@@ -34,17 +36,24 @@ impl Memories {
         &self.semantic.state
     }
 
+    /// What this log holds of every other cell's records (the fleet's bookkeeping).
+    pub fn replication(&self) -> &ReplicationLedger {
+        &self.replication.state
+    }
+
     /// The first seq that not every memory has applied.
     pub(crate) fn min_next_seq(&self) -> u64 {
         self.episodic
             .next_seq
             .min(self.procedural.next_seq)
             .min(self.semantic.next_seq)
+            .min(self.replication.next_seq)
     }
 
-    pub(crate) fn offer(&mut self, seq: u64, event: &engram_events::Event) {
-        self.episodic.offer(seq, event);
-        self.procedural.offer(seq, event);
-        self.semantic.offer(seq, event);
+    pub(crate) fn offer(&mut self, record: &engram_events::Record) {
+        self.episodic.offer(record);
+        self.procedural.offer(record);
+        self.semantic.offer(record);
+        self.replication.offer(record);
     }
 }

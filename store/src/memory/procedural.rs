@@ -3,14 +3,16 @@
 use std::collections::BTreeMap;
 
 use bincode::{Decode, Encode};
-use engram_events::{Event, RunId, SpaceDigest};
+use engram_events::{Event, Record, RunId, SpaceDigest};
 
 use crate::projection::Projection;
 
 /// The outcome of one finished run: its recommended parameters and how they scored.
 #[derive(Debug, Clone, PartialEq, Encode, Decode)]
 pub struct ProceduralEntry {
-    /// The run.
+    /// The cell whose run it was, if another cell of the fleet (`None`: this cell).
+    pub cell: Option<String>,
+    /// The run (its id in that cell).
     pub run: RunId,
     /// Seq of its `RunFinished` event.
     pub seq: u64,
@@ -39,8 +41,8 @@ pub struct ProceduralEntry {
 #[derive(Debug, Clone, PartialEq, Default, Encode, Decode)]
 pub struct ProceduralMemory {
     by_object: BTreeMap<String, Vec<ProceduralEntry>>,
-    /// Space and arm of every started run, for the entries of its `RunFinished`.
-    started: BTreeMap<RunId, (SpaceDigest, String)>,
+    /// Space and arm of every started run, by (cell, run), for its `RunFinished`.
+    started: BTreeMap<(Option<String>, RunId), (SpaceDigest, String)>,
 }
 
 impl ProceduralMemory {
@@ -68,16 +70,19 @@ impl ProceduralMemory {
 
 impl Projection for ProceduralMemory {
     const NAME: &'static str = "procedural";
-    const VERSION: u32 = 2;
+    const VERSION: u32 = 3;
 
-    fn apply(&mut self, seq: u64, event: &Event) {
-        if let Event::RunStarted(e) = event {
+    fn apply(&mut self, record: &Record) {
+        let (seq, cell) = (record.seq, record.origin.as_ref().map(|o| o.cell.clone()));
+        if let Event::RunStarted(e) = &record.event {
             self.started
-                .insert(e.run, (e.space.digest(), e.arm.clone()));
+                .insert((cell, e.run), (e.space.digest(), e.arm.clone()));
             return;
         }
-        let Event::RunFinished(e) = event else { return };
-        let (space, arm) = match self.started.get(&e.run) {
+        let Event::RunFinished(e) = &record.event else {
+            return;
+        };
+        let (space, arm) = match self.started.get(&(cell.clone(), e.run)) {
             Some((space, arm)) => (Some(*space), arm.clone()),
             None => (None, String::new()),
         };
@@ -85,8 +90,9 @@ impl Projection for ProceduralMemory {
             return;
         };
         let entries = self.by_object.entry(e.object.clone()).or_default();
-        entries.retain(|x| x.run != e.run);
+        entries.retain(|x| !(x.run == e.run && x.cell == cell));
         entries.push(ProceduralEntry {
+            cell,
             run: e.run,
             seq,
             space,
@@ -101,6 +107,7 @@ impl Projection for ProceduralMemory {
         entries.sort_by(|a, b| {
             b.final_mean
                 .total_cmp(&a.final_mean)
+                .then(a.cell.cmp(&b.cell))
                 .then(a.run.cmp(&b.run))
         });
     }

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use bincode::{Decode, Encode};
-use engram_events::{Event, ObjectSource};
+use engram_events::{Event, ObjectSource, Record};
 
 use crate::projection::Projection;
 
@@ -68,8 +68,9 @@ impl Projection for SemanticMemory {
     const NAME: &'static str = "semantic";
     const VERSION: u32 = 2;
 
-    fn apply(&mut self, seq: u64, event: &Event) {
-        match event {
+    fn apply(&mut self, record: &Record) {
+        let seq = record.seq;
+        match &record.event {
             Event::ObjectObserved(e) => {
                 let entry = self.objects.entry(e.object.clone()).or_default();
                 entry.source = Some(e.source.clone());
