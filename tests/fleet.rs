@@ -86,14 +86,20 @@ fn a_cell_killed_mid_replication_resumes_from_its_acknowledged_position() {
     ok(&a, &["fleet", "join", "--url", &url, "--cell", "cell-a"]);
     ok(&a, &["fleet", "sync"]);
     ok(&b, &["fleet", "join", "--url", &url, "--cell", "cell-b"]);
+    let mut partial = Vec::new();
     for delay_ms in [150u64, 400, 900] {
         let mut child = command(&b).args(["fleet", "run"]).spawn().unwrap();
         std::thread::sleep(Duration::from_millis(delay_ms));
         // SIGKILL: no chance to flush, ack or say goodbye.
         child.kill().unwrap();
         child.wait().unwrap();
+        partial.push(Store::open(&b).unwrap().next_seq());
     }
-    let partial = Store::open(&b).unwrap().next_seq();
+    assert!(
+        partial[0] < 20_000,
+        "the first kill lands mid-replication: {partial:?}"
+    );
+    let partial = partial[2];
     ok(&b, &["fleet", "sync"]);
     let (a, b) = (Store::open(&a).unwrap(), Store::open(&b).unwrap());
     assert!(b.next_seq() >= partial);

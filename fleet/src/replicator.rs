@@ -37,6 +37,10 @@ const BATCH: usize = 1000;
 const RETRY: Duration = Duration::from_millis(250);
 /// How long a received message may stay unacknowledged before it is redelivered.
 const ACK_WAIT: Duration = Duration::from_secs(5);
+/// Deliveries after which a record whose predecessor never came (refused, or lost by
+/// the stream) is accepted with a hole in its cell's chain, so one bad record cannot
+/// stop a cell's receiving for good.
+const HOLE_AFTER_DELIVERIES: i64 = 5;
 
 /// Counters of a replicator, shared with whoever watches it.
 #[derive(Debug, Default)]
@@ -49,6 +53,7 @@ pub struct Stats {
     refused: AtomicU64,
     too_large: AtomicU64,
     gaps: AtomicU64,
+    holes: AtomicU64,
     receiver_idle: AtomicBool,
     consumer_pending: AtomicU64,
     connected: AtomicBool,
@@ -74,6 +79,9 @@ pub struct StatsSnapshot {
     pub too_large: u64,
     /// Received records whose predecessor was missing (held back and redelivered).
     pub gaps: u64,
+    /// Records accepted with a hole before them: their predecessor did not come in
+    /// five deliveries of theirs (it was refused, or the stream lost it).
+    pub holes: u64,
     /// The receiver's last wait for messages found none.
     pub receiver_idle: bool,
     /// Messages the consumer had not delivered or not seen acknowledged, when the
@@ -98,6 +106,7 @@ impl Stats {
             refused: get(&self.refused),
             too_large: get(&self.too_large),
             gaps: get(&self.gaps),
+            holes: get(&self.holes),
             receiver_idle: self.receiver_idle.load(Ordering::Acquire),
             consumer_pending: get(&self.consumer_pending),
             connected: self.connected.load(Ordering::Acquire),
@@ -112,6 +121,9 @@ impl Stats {
     fn error(&self, e: &FleetError) {
         tracing::warn!("fleet: {e} (retrying)");
         self.connected.store(false, Ordering::Release);
+        // Whatever was known of the receiver's progress is stale now.
+        self.receiver_idle.store(false, Ordering::Release);
+        self.consumer_pending.store(u64::MAX, Ordering::Release);
         if let Ok(mut last) = self.last_error.lock() {
             *last = Some(e.to_string());
         }
@@ -175,7 +187,8 @@ impl Replicator {
         loop {
             let s = self.stats();
             let end = store.next_seq();
-            if s.published_caught_up
+            if s.connected
+                && s.published_caught_up
                 && s.published_next >= end
                 && s.receiver_idle
                 && s.consumer_pending == 0
@@ -354,9 +367,18 @@ async fn publish(
         let Some(mut prev) = position.await else {
             break;
         };
+        // The stream's last record of this cell must be one this log holds: else
+        // another data directory publishes under this name (or this log is an old copy).
+        let own_last = store.with_memories(|m| m.replication().own_last())?;
+        if let Some(p) = prev.filter(|p| own_last.is_none_or(|o| *p > o)) {
+            return Err(FleetError::Config(format!(
+                "the stream holds records of cell {} up to seq {p}, but this log's own records end at {own_last:?}: another data directory uses this cell name, or this log is an older copy; give it another name (`engram fleet leave`, then `join --cell NEW`)",
+                config.cell
+            )));
+        }
         let mut next = prev.map_or(0, |p| p + 1);
         stats.published_next.store(next, Ordering::Release);
-        'publishing: while !stop.load(Ordering::Acquire) {
+        while !stop.load(Ordering::Acquire) {
             let end = store.next_seq();
             if next >= end {
                 stats.published_caught_up.store(true, Ordering::Release);
@@ -368,12 +390,16 @@ async fn publish(
                 continue;
             }
             stats.published_caught_up.store(false, Ordering::Release);
-            let mut acks = VecDeque::new();
+            // Each publish in flight with the predecessor it names; after a failure the
+            // publisher goes on from the first one the stream did not acknowledge (a
+            // later one it did store is de-duplicated by its message id).
+            let mut pending = VecDeque::new();
+            let mut failed: Option<(u64, Option<u64>)> = None;
             let mut scanned = next;
             for record in store.read_range(next..end.min(next + BATCH as u64)) {
                 let record = record?;
-                scanned = record.seq + 1;
                 if record.origin.is_some() {
+                    scanned = record.seq + 1;
                     continue;
                 }
                 let out = match wire::outgoing(&config.fleet, &config.cell, &record, prev) {
@@ -383,6 +409,7 @@ async fn publish(
                             "fleet: record {seq} ({len} bytes) is too large to publish; left out"
                         );
                         stats.too_large.fetch_add(1, Ordering::AcqRel);
+                        scanned = record.seq + 1;
                         continue;
                     }
                     Err(e) => return Err(FleetError::Nats(format!("publishing: {e}"))),
@@ -396,24 +423,32 @@ async fn publish(
                     .message_id(&out.id)
                     .headers(headers);
                 match js.send_publish(subject.clone(), message).await {
-                    Ok(ack) => acks.push_back((record.seq, ack)),
+                    Ok(ack) => pending.push_back((record.seq, prev, ack)),
                     Err(e) => {
                         stats.error(&nats("publishing", e));
-                        nap(stop, RETRY).await;
-                        break 'publishing;
+                        failed = Some((record.seq, prev));
+                        break;
                     }
                 }
                 prev = Some(record.seq);
+                scanned = record.seq + 1;
             }
-            for (seq, ack) in acks {
+            for (seq, its_prev, ack) in pending {
                 if let Err(e) = ack.await {
                     stats.error(&nats(&format!("publishing record {seq}"), e));
-                    nap(stop, RETRY).await;
-                    break 'publishing;
+                    failed = Some((seq, its_prev));
+                    break;
                 }
                 stats.published.fetch_add(1, Ordering::AcqRel);
+                stats.connected.store(true, Ordering::Release);
             }
-            next = scanned;
+            match failed {
+                Some((seq, its_prev)) => {
+                    (next, prev) = (seq, its_prev);
+                    nap(stop, RETRY).await;
+                }
+                None => next = scanned,
+            }
             stats.published_next.store(next, Ordering::Release);
         }
     }
@@ -449,6 +484,7 @@ async fn receive(
             let messages = consumer
                 .stream()
                 .max_messages_per_batch(BATCH)
+                .max_bytes_per_batch(8 << 20)
                 .heartbeat(Duration::from_millis(500))
                 .expires(Duration::from_secs(1))
                 .messages()
@@ -466,6 +502,7 @@ async fn receive(
                         // Idle: ask the server what is still undelivered or unacknowledged.
                         match consumer.get_info().await {
                             Ok(info) => {
+                                stats.connected.store(true, Ordering::Release);
                                 let pending = info.num_pending + info.num_ack_pending as u64;
                                 stats.consumer_pending.store(pending, Ordering::Release);
                                 stats.receiver_idle.store(true, Ordering::Release);
@@ -555,10 +592,23 @@ async fn take(
                         done.push(*i);
                     }
                     Err(StoreError::OriginGap { cell, held, prev }) => {
-                        tracing::debug!(
-                            "fleet: {cell} record after {prev:?} waits for those after {held:?}"
+                        let deliveries = batch[*i].info().map_or(0, |info| info.delivered);
+                        if deliveries < HOLE_AFTER_DELIVERIES {
+                            tracing::debug!(
+                                "fleet: {cell} record after {prev:?} waits for those after {held:?}"
+                            );
+                            stats.gaps.fetch_add(1, Ordering::AcqRel);
+                            continue;
+                        }
+                        tracing::warn!(
+                            "fleet: records of {cell} after {held:?} up to {prev:?} never came ({deliveries} deliveries of the next): accepted with a hole"
                         );
-                        stats.gaps.fetch_add(1, Ordering::AcqRel);
+                        let mut r = r.clone();
+                        r.prev = held;
+                        let a = store.append_replicated(std::slice::from_ref(&r))?;
+                        count(&a);
+                        stats.holes.fetch_add(1, Ordering::AcqRel);
+                        done.push(*i);
                     }
                     Err(e) => return Err(e.into()),
                 }

@@ -158,7 +158,7 @@ fn reply_bytes(e: &Evaluation, evaluator: &str) -> Vec<u8> {
     serde_json::to_vec(&reply).unwrap_or_default()
 }
 
-fn parse_reply(bytes: &[u8]) -> Result<Evaluation, String> {
+fn parse_reply(bytes: &[u8], asked: u32) -> Result<Evaluation, String> {
     if bytes.len() > TRIAL_BYTES_MAX {
         return Err(format!("a reply of {} bytes", bytes.len()));
     }
@@ -168,11 +168,13 @@ fn parse_reply(bytes: &[u8]) -> Result<Evaluation, String> {
             attempts,
             successes,
             ..
-        } if score.is_finite() && successes <= attempts => Ok(Evaluation::Score {
-            score,
-            attempts,
-            successes,
-        }),
+        } if score.is_finite() && successes <= attempts && attempts <= asked => {
+            Ok(Evaluation::Score {
+                score,
+                attempts,
+                successes,
+            })
+        }
         Reply::Score { score, .. } => Err(format!("a reply with an impossible score {score}")),
         Reply::Failed { why, evaluator } => Ok(Evaluation::Failed(format!(
             "{} (evaluator {evaluator})",
@@ -237,9 +239,17 @@ impl FarmClient {
         self.runtime.block_on(async {
             let mut last = String::from("no evaluator answered");
             for attempt in 1..=self.tries {
-                let request = self.client.request(self.subject.clone(), payload.clone());
-                match tokio::time::timeout(self.try_timeout, request).await {
-                    Ok(Ok(msg)) => match parse_reply(&msg.payload) {
+                // The client's own request timeout (10 s by default) would cut a long
+                // trial short: each try gets the try timeout, no more, no less.
+                let request = self.client.send_request(
+                    self.subject.clone(),
+                    async_nats::Request::new()
+                        .payload(payload.clone())
+                        .timeout(Some(self.try_timeout)),
+                );
+                match tokio::time::timeout(self.try_timeout + Duration::from_secs(1), request).await
+                {
+                    Ok(Ok(msg)) => match parse_reply(&msg.payload, job.attempts) {
                         Ok(e) => return e,
                         Err(why) => last = format!("evaluator sent {why}"),
                     },
@@ -373,13 +383,18 @@ mod tests {
             attempts: 15,
             successes: 6,
         };
-        assert_eq!(parse_reply(&reply_bytes(&e, "x")).unwrap(), e);
-        let failed = parse_reply(&reply_bytes(&Evaluation::failed("jammed"), "x")).unwrap();
+        assert_eq!(parse_reply(&reply_bytes(&e, "x"), 15).unwrap(), e);
+        assert!(
+            parse_reply(&reply_bytes(&e, "x"), 10).is_err(),
+            "more attempts than asked"
+        );
+        let failed = parse_reply(&reply_bytes(&Evaluation::failed("jammed"), "x"), 15).unwrap();
         assert_eq!(failed, Evaluation::failed("jammed (evaluator x)"));
         assert!(parse_reply(
-            br#"{"score":{"score":1.0,"attempts":1,"successes":2,"evaluator":"x"}}"#
+            br#"{"score":{"score":1.0,"attempts":1,"successes":2,"evaluator":"x"}}"#,
+            15
         )
         .is_err());
-        assert!(parse_reply(b"nonsense").is_err());
+        assert!(parse_reply(b"nonsense", 15).is_err());
     }
 }

@@ -73,6 +73,26 @@ fn two_cells_exchange_their_logs_and_the_memories_fold_both() {
         );
     })
     .unwrap();
+    // Both know the peg by different clouds: each keeps its own observation.
+    let own_digest = |s: &Store| {
+        s.read_from(0)
+            .map(|r| r.unwrap())
+            .find_map(|r| match (r.origin, r.event) {
+                (None, Event::ObjectObserved(o)) if o.object == "peg" => Some(o.cloud_digest),
+                _ => None,
+            })
+    };
+    for s in [&a, &b] {
+        let known = s
+            .with_memories(|m| m.semantic().object("peg").unwrap().cloud_digest)
+            .unwrap();
+        assert_eq!(
+            known,
+            own_digest(s),
+            "a cell's own view of a part is not replaced"
+        );
+    }
+    assert_ne!(own_digest(&a), own_digest(&b));
     // Rebuilding the memories from seq 0 gives the same state as following the log.
     let live = b.memories().unwrap();
     b.rebuild_memories().unwrap();
@@ -166,6 +186,24 @@ fn malformed_and_oversized_messages_are_refused_and_the_cell_goes_on() {
             .unwrap()
             .await
             .unwrap();
+        // A valid record of a cell whose predecessor (seq 3) never comes: it waits, then
+        // is accepted with a hole, so one missing record cannot stop the cell.
+        let ghost = engram_events::Record {
+            seq: 5,
+            recorded_at_us: 1,
+            origin: None,
+            event: trial(9, 5),
+        };
+        let out = engram_fleet::wire::outgoing("lab", "ghost", &ghost, Some(3)).unwrap();
+        let mut headers = async_nats::HeaderMap::new();
+        for (name, value) in &out.headers {
+            headers.insert(*name, value.as_str());
+        }
+        js.publish_with_headers(out.subject, headers, out.payload.into())
+            .await
+            .unwrap()
+            .await
+            .unwrap();
         let big = vec![0u8; engram_fleet::wire::MESSAGE_BYTES_MAX + 100];
         js.publish("engram.lab.events.evil", big.into())
             .await
@@ -180,5 +218,7 @@ fn malformed_and_oversized_messages_are_refused_and_the_cell_goes_on() {
     let s = rb.stop().unwrap();
     assert_eq!(s.refused, 3, "each bad message refused, by name in the log");
     assert!(received_from(&b, "evil").is_empty());
+    assert_eq!(s.holes, 1);
+    assert_eq!(received_from(&b, "ghost"), vec![(5, trial(9, 5))]);
     drop(ra);
 }

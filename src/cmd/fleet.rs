@@ -64,7 +64,13 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Join(args) => join(data, args),
         Command::Status { json } => status(data, json),
-        Command::Sync { timeout } => sync(data, timeout),
+        Command::Sync { timeout } => {
+            anyhow::ensure!(
+                timeout <= Duration::from_secs(7 * 24 * 3600),
+                "--timeout must be at most 7 days"
+            );
+            sync(data, timeout)
+        }
         Command::Run => replicate_until_stopped(data),
         Command::Leave => leave(data),
     }
@@ -103,6 +109,14 @@ fn join(data: &Path, args: JoinArgs) -> anyhow::Result<ExitCode> {
     let store = super::open(data)?;
     let status = status_blocking(&config, &store)
         .with_context(|| format!("checking the fleet at {}", config.url))?;
+    if let Some(on_stream) = status.published_last_seq {
+        anyhow::ensure!(
+            status.own_last_seq.is_some_and(|own| own >= on_stream),
+            "the stream already holds records of a cell {:?} up to seq {on_stream}, beyond this log's own ({:?}): another data directory uses this name; choose another --cell",
+            config.cell,
+            status.own_last_seq
+        );
+    }
     config.save(data)?;
     println!(
         "joined fleet {} as cell {} ({} other cells on the stream); `engram fleet sync` or `engram life --fleet` to take part",

@@ -247,17 +247,20 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     if let Some(replicator) = replicator {
         // Publish what the life recorded before leaving, if the servers are there.
         let in_sync = replicator.wait_in_sync(&store, Duration::from_secs(10));
-        let stats = replicator.stop()?;
-        eprintln!(
-            "fleet: published {}, received {}{}",
-            stats.published,
-            stats.received,
-            if in_sync {
-                ""
-            } else {
-                " (not in sync: `engram fleet sync` later)"
-            }
-        );
+        match replicator.stop() {
+            Ok(stats) => eprintln!(
+                "fleet: published {}, received {}{}",
+                stats.published,
+                stats.received,
+                if in_sync {
+                    ""
+                } else {
+                    " (not in sync: `engram fleet sync` later)"
+                }
+            ),
+            // The life's own outcome stands; the fleet's failure is reported beside it.
+            Err(e) => eprintln!("fleet: replication stopped: {e}"),
+        }
     }
     code
 }

@@ -185,7 +185,7 @@ pub fn export(
 /// that would merge into what the log already holds: a run id the log already uses
 /// (importing the same export twice), or an object the log knows with another cloud.
 pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>, StoreError> {
-    let (runs, objects, held) = store.with_memories(|m| {
+    let (runs, objects, mut held) = store.with_memories(|m| {
         let runs: std::collections::BTreeSet<u64> = m.episodic().runs().keys().copied().collect();
         let objects: std::collections::BTreeMap<String, Option<u64>> = m
             .semantic()
@@ -232,10 +232,12 @@ pub fn import(store: &Store, input: impl BufRead) -> Result<std::ops::Range<u64>
         if let Some(o) = &origin {
             if held.get(&o.cell).is_some_and(|last| o.seq <= *last) {
                 return Err(bad(format!(
-                    "record {} of cell {:?} is already in this log; nothing was imported",
+                    "record {} of cell {:?} is already in this log, or out of that cell's order; nothing was imported",
                     o.seq, o.cell
                 )));
             }
+            // Later records of the cell must follow this one, as on the stream.
+            held.insert(o.cell.clone(), o.seq);
         }
         if let Some(run) = event.run().filter(|_| origin.is_none()) {
             if runs.contains(&run) {

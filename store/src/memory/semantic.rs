@@ -14,6 +14,8 @@ pub struct StoredEmbedding {
     pub vector: Vec<f32>,
     /// Seq of the `EmbeddingComputed` event.
     pub seq: u64,
+    /// The fleet's cell that computed it (`None`: this cell).
+    pub cell: Option<String>,
 }
 
 /// What the robot knows about one object's shape.
@@ -29,6 +31,11 @@ pub struct SemanticEntry {
     pub size_m: Option<f32>,
     /// Seq of the latest `ObjectObserved`.
     pub observed_seq: Option<u64>,
+    /// The fleet's cell that made that observation (`None`: this cell). A cell's own
+    /// observation of a part is never replaced by another cell's: two cells that know
+    /// the same part by different clouds each keep their own, and a part only another
+    /// cell has seen is known by that cell's cloud.
+    pub observed_by: Option<String>,
     /// Latest embedding per model id.
     pub embeddings: BTreeMap<String, StoredEmbedding>,
 }
@@ -66,13 +73,18 @@ impl SemanticMemory {
 
 impl Projection for SemanticMemory {
     const NAME: &'static str = "semantic";
-    const VERSION: u32 = 2;
+    const VERSION: u32 = 3;
 
     fn apply(&mut self, record: &Record) {
         let seq = record.seq;
+        let cell = record.origin.as_ref().map(|o| o.cell.clone());
         match &record.event {
             Event::ObjectObserved(e) => {
                 let entry = self.objects.entry(e.object.clone()).or_default();
+                if cell.is_some() && entry.observed_seq.is_some() && entry.observed_by.is_none() {
+                    return;
+                }
+                entry.observed_by = cell;
                 entry.source = Some(e.source.clone());
                 entry.cloud = e.cloud.clone();
                 entry.cloud_digest = Some(e.cloud_digest);
@@ -81,11 +93,19 @@ impl Projection for SemanticMemory {
             }
             Event::EmbeddingComputed(e) => {
                 let entry = self.objects.entry(e.object.clone()).or_default();
+                let own = entry
+                    .embeddings
+                    .get(&e.model_id)
+                    .is_some_and(|x| x.cell.is_none());
+                if cell.is_some() && own {
+                    return;
+                }
                 entry.embeddings.insert(
                     e.model_id.clone(),
                     StoredEmbedding {
                         vector: e.vector.clone(),
                         seq,
+                        cell,
                     },
                 );
             }
