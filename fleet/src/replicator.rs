@@ -490,36 +490,67 @@ async fn receive(
                 .messages()
                 .await
                 .map_err(|e| nats("reading the stream", e))?;
-            Ok::<_, FleetError>((consumer, messages))
+            Ok::<_, FleetError>((stream, consumer, messages))
         });
-        let Some((consumer, mut messages)) = opened.await else {
+        let Some((stream, consumer, mut messages)) = opened.await else {
             break;
         };
+        let mut stalled_since: Option<Instant> = None;
         while !stop.load(Ordering::Acquire) {
-            let first =
-                match tokio::time::timeout(Duration::from_millis(100), messages.next()).await {
-                    Err(_) => {
-                        // Idle: ask the server what is still undelivered or unacknowledged.
-                        match consumer.get_info().await {
-                            Ok(info) => {
-                                stats.connected.store(true, Ordering::Release);
-                                let pending = info.num_pending + info.num_ack_pending as u64;
-                                stats.consumer_pending.store(pending, Ordering::Release);
-                                stats.receiver_idle.store(true, Ordering::Release);
+            let first = match tokio::time::timeout(Duration::from_millis(100), messages.next())
+                .await
+            {
+                Err(_) => {
+                    // Idle: ask the server what is still undelivered or unacknowledged.
+                    match consumer.get_info().await {
+                        Ok(info) => {
+                            stats.connected.store(true, Ordering::Release);
+                            // Records wait on the server but none come (the
+                            // consumer's leader moved, a pull was lost): read anew.
+                            if info.num_pending == 0 {
+                                stalled_since = None;
+                            } else if stalled_since.get_or_insert_with(Instant::now).elapsed()
+                                > Duration::from_secs(1)
+                            {
+                                tracing::info!(
+                                    "fleet: {} records wait undelivered; reading anew",
+                                    info.num_pending
+                                );
+                                break;
                             }
-                            Err(e) => stats.error(&nats("reading the consumer's state", e)),
+                            // In sync only when everything the stream holds is
+                            // acknowledged here (a leader change can report stale
+                            // pending counts; the ack floor against the stream's
+                            // last sequence cannot be fooled that way).
+                            let pending = match stream.get_info().await {
+                                Ok(s)
+                                    if info.ack_floor.stream_sequence >= s.state.last_sequence =>
+                                {
+                                    0
+                                }
+                                Ok(_) => (info.num_pending + info.num_ack_pending as u64).max(1),
+                                Err(e) => {
+                                    stats.error(&nats("reading the stream's state", e));
+                                    continue;
+                                }
+                            };
+                            stats.consumer_pending.store(pending, Ordering::Release);
+                            stats.receiver_idle.store(true, Ordering::Release);
                         }
-                        continue;
+                        Err(e) => stats.error(&nats("reading the consumer's state", e)),
                     }
-                    Ok(None) => break,
-                    Ok(Some(Err(e))) => {
-                        stats.error(&nats("receiving", e));
-                        nap(stop, RETRY).await;
-                        break;
-                    }
-                    Ok(Some(Ok(m))) => m,
-                };
+                    continue;
+                }
+                Ok(None) => break,
+                Ok(Some(Err(e))) => {
+                    stats.error(&nats("receiving", e));
+                    nap(stop, RETRY).await;
+                    break;
+                }
+                Ok(Some(Ok(m))) => m,
+            };
             stats.receiver_idle.store(false, Ordering::Release);
+            stalled_since = None;
             stats.consumer_pending.store(u64::MAX, Ordering::Release);
             let mut batch = vec![first];
             while batch.len() < BATCH {
