@@ -192,3 +192,41 @@ fn trials_farmed_to_the_fleet_survive_an_evaluator_that_dies() {
     assert_eq!(trials(&a), trials(&alone));
     assert_eq!(trials(&a).len(), 19);
 }
+
+#[test]
+fn join_refuses_missing_credentials_and_bad_urls_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    let out = engram(
+        &a,
+        &[
+            "fleet",
+            "join",
+            "--url",
+            "nats://127.0.0.1:1",
+            "--cell",
+            "a",
+            "--creds",
+            "nope.creds",
+        ],
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--creds nope.creds: no such file"));
+    let out = engram(&a, &["fleet", "join", "--url", "http://x", "--cell", "a"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid scheme"));
+    let out = engram(
+        &a,
+        &[
+            "fleet",
+            "join",
+            "--url",
+            "nats://127.0.0.1:1",
+            "--cell",
+            "a",
+        ],
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("Connection refused"));
+    assert!(
+        !a.join("fleet.json").exists(),
+        "nothing remembered after a failed join"
+    );
+}

@@ -87,13 +87,23 @@ pub fn joined(data: &Path) -> anyhow::Result<FleetConfig> {
     })
 }
 
+/// An absolute path to an existing file (remembered in `fleet.json`, so it must not
+/// depend on the directory a later command runs in).
+fn existing_file(flag: &str, path: Option<PathBuf>) -> anyhow::Result<Option<PathBuf>> {
+    path.map(|p| {
+        anyhow::ensure!(p.is_file(), "{flag} {}: no such file", p.display());
+        std::fs::canonicalize(&p).with_context(|| format!("{flag} {}", p.display()))
+    })
+    .transpose()
+}
+
 fn join(data: &Path, args: JoinArgs) -> anyhow::Result<ExitCode> {
     let config = FleetConfig {
         url: args.url,
         cell: args.cell,
         fleet: args.fleet,
-        creds: args.creds,
-        tls_ca: args.tls_ca,
+        creds: existing_file("--creds", args.creds)?,
+        tls_ca: existing_file("--tls-ca", args.tls_ca)?,
         replicas: args.replicas,
     };
     config.validate()?;
