@@ -56,6 +56,7 @@ pub struct Stats {
     holes: AtomicU64,
     receiver_idle: AtomicBool,
     consumer_pending: AtomicU64,
+    sync_checks: AtomicU64,
     connected: AtomicBool,
     last_error: Mutex<Option<String>>,
 }
@@ -184,10 +185,14 @@ impl Replicator {
     /// nothing more to read, or `timeout` passes; `true` if in sync.
     pub fn wait_in_sync(&self, store: &Store, timeout: Duration) -> bool {
         let deadline = Instant::now() + timeout;
+        // Only checks of the receiver made after this call began count: an earlier one
+        // may predate records published since.
+        let first_check = self.stats.sync_checks.load(Ordering::Acquire) + 2;
         loop {
             let s = self.stats();
             let end = store.next_seq();
-            if s.connected
+            if self.stats.sync_checks.load(Ordering::Acquire) >= first_check
+                && s.connected
                 && s.published_caught_up
                 && s.published_next >= end
                 && s.receiver_idle
@@ -536,6 +541,7 @@ async fn receive(
                             };
                             stats.consumer_pending.store(pending, Ordering::Release);
                             stats.receiver_idle.store(true, Ordering::Release);
+                            stats.sync_checks.fetch_add(1, Ordering::AcqRel);
                         }
                         Err(e) => stats.error(&nats("reading the consumer's state", e)),
                     }
