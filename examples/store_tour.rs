@@ -56,6 +56,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             transferred: vec![],
             arm: String::new(),
             heap_seed: 0,
+            prior: None,
+            transferred_first: false,
         }),
         trial(0, 0.2, 40.0),
         trial(1, 0.6, 66.7),

@@ -4,7 +4,9 @@ use engram_events::{Budget, Direction, InfillKind, KernelKind, RunStarted};
 
 use super::cmaes::CmaesSettings;
 use super::gp::{GpSettings, HyperPrior};
+use super::prior::SourcePrior;
 use super::schedule::ModelSchedule;
+use std::sync::Arc;
 
 /// How `ask` chooses the points of a batch while earlier ones are still pending.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,6 +57,10 @@ pub enum ConfigError {
         /// The space's dimension.
         dim: usize,
     },
+    /// A prior's source trial of the wrong dimension, outside the unit cube, or with a
+    /// value that is not finite; or a similarity weight outside [0, 1].
+    #[error("transfer prior: {0}")]
+    BadPrior(String),
     /// Parallel proposals = 0.
     #[error("parallel proposals must be at least 1")]
     Parallel,
@@ -76,6 +82,8 @@ pub struct BoConfig {
     pub(crate) parallel: u32,
     pub(crate) batch: BatchStrategy,
     pub(crate) transferred: Vec<Vec<f64>>,
+    pub(crate) transferred_first: bool,
+    pub(crate) prior: Option<Arc<SourcePrior>>,
     pub(crate) gp: GpSettings,
     pub(crate) cmaes: CmaesSettings,
     pub(crate) schedule: ModelSchedule,
@@ -108,6 +116,8 @@ impl BoConfig {
                 parallel: 1,
                 batch: BatchStrategy::KrigingBeliever,
                 transferred: Vec::new(),
+                transferred_first: false,
+                prior: None,
                 gp: GpSettings::default(),
                 cmaes: CmaesSettings::default(),
                 schedule: ModelSchedule::default(),
@@ -131,6 +141,21 @@ impl BoConfig {
                     .map(|t| t.unit_params.clone())
                     .collect(),
             )
+            .transferred_first(e.transferred_first)
+            .prior(e.prior.as_ref().map(|p| {
+                SourcePrior {
+                    points: p.points.iter().map(|t| t.unit_params.clone()).collect(),
+                    values: p
+                        .points
+                        .iter()
+                        .map(|t| match e.direction {
+                            Direction::Maximize => -t.score,
+                            Direction::Minimize => t.score,
+                        })
+                        .collect(),
+                    similarity_weight: p.similarity_weight,
+                }
+            }))
             .build()
     }
 
@@ -169,6 +194,14 @@ impl BoConfig {
     /// Transferred initial points (unit cube).
     pub fn transferred(&self) -> &[Vec<f64>] {
         &self.transferred
+    }
+    /// Whether the transferred points open the initial design.
+    pub fn transferred_first(&self) -> bool {
+        self.transferred_first
+    }
+    /// The source trials whose model is the prior mean, if any.
+    pub fn prior(&self) -> Option<&SourcePrior> {
+        self.prior.as_deref()
     }
 }
 
@@ -230,6 +263,18 @@ impl BoConfigBuilder {
         self.config.transferred = points;
         self
     }
+    /// Whether the transferred points open the initial design (tried first) instead of
+    /// replacing its last LHS points (the paper).
+    pub fn transferred_first(mut self, first: bool) -> Self {
+        self.config.transferred_first = first;
+        self
+    }
+    /// A similar object's trials, modelled once, as the prior mean of every model of
+    /// the run (see [`crate::prior`]); `None`: no prior.
+    pub fn prior(mut self, prior: Option<SourcePrior>) -> Self {
+        self.config.prior = prior.map(Arc::new);
+        self
+    }
     /// Likelihood-maximisation settings (the kernel is set by [`Self::kernel`]).
     pub fn gp(mut self, gp: GpSettings) -> Self {
         let kernel = self.config.gp.kernel;
@@ -288,6 +333,34 @@ impl BoConfigBuilder {
         for (index, p) in c.transferred.iter().enumerate() {
             if p.len() != c.dim || p.iter().any(|v| !(0.0..=1.0).contains(v)) {
                 return Err(ConfigError::BadTransferred { index, dim: c.dim });
+            }
+        }
+        if let Some(p) = &c.prior {
+            if !(0.0..=1.0).contains(&p.similarity_weight) {
+                return Err(ConfigError::BadPrior(format!(
+                    "similarity weight {} is not in [0, 1]",
+                    p.similarity_weight
+                )));
+            }
+            if p.points.len() != p.values.len() {
+                return Err(ConfigError::BadPrior(format!(
+                    "{} points but {} values",
+                    p.points.len(),
+                    p.values.len()
+                )));
+            }
+            for (index, (x, v)) in p.points.iter().zip(&p.values).enumerate() {
+                if x.len() != c.dim || x.iter().any(|u| !(0.0..=1.0).contains(u)) {
+                    return Err(ConfigError::BadPrior(format!(
+                        "source trial {index} is not a point of [0, 1]^{}",
+                        c.dim
+                    )));
+                }
+                if !v.is_finite() {
+                    return Err(ConfigError::BadPrior(format!(
+                        "source trial {index} has the value {v}"
+                    )));
+                }
             }
         }
         if c.parallel == 0 {

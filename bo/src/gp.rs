@@ -12,7 +12,9 @@ use engram_events::KernelKind;
 use super::dense;
 use super::kernel::{correlation, dlog_factor};
 use super::lbfgs;
+use super::prior::PriorMean;
 use super::rng::Rng;
+use std::sync::Arc;
 
 /// Why a model could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -177,6 +179,8 @@ pub struct Gp {
     linv_one: Vec<f64>,
     one_minv_one: f64,
     log_likelihood: f64,
+    /// A prior mean added to every prediction (the model was fitted on the residuals).
+    prior: Option<Arc<PriorMean>>,
 }
 
 /// Per-pair absolute coordinate differences, pair-major (i < j).
@@ -563,7 +567,20 @@ impl Gp {
             linv_one,
             one_minv_one: f.one_minv_one,
             log_likelihood: f.log_likelihood,
+            prior: None,
         })
+    }
+
+    /// This model, fitted on the residuals `y − prior(x)`, predicting `prior(x)` plus its
+    /// own posterior mean: the prior shifts the mean, never the variance.
+    pub fn with_prior_mean(mut self, prior: Arc<PriorMean>) -> Gp {
+        self.prior = Some(prior);
+        self
+    }
+
+    /// The prior mean the model's predictions include, if any.
+    pub fn prior_mean(&self) -> Option<&Arc<PriorMean>> {
+        self.prior.as_ref()
     }
 
     /// The fitted hyper-parameters.
@@ -608,6 +625,29 @@ impl Gp {
         xs.iter().map(|x| self.predict_with(x, &mut buf)).collect()
     }
 
+    /// The posterior mean alone at one point (no variance: cheaper by a triangular
+    /// solve), prior mean included.
+    pub fn mean_at(&self, x: &[f64]) -> f64 {
+        let d = self.d;
+        assert_eq!(
+            x.len(),
+            d,
+            "GP of dimension {d} asked at a point of dimension {}",
+            x.len()
+        );
+        let mut h = [0.0f64; DIM_MAX];
+        let h = &mut h[..d];
+        let mut mean = 0.0;
+        for (xi, wi) in self.x.chunks_exact(d).zip(&self.w) {
+            for ((hk, xk), xik) in h.iter_mut().zip(x).zip(xi) {
+                *hk = (xk - xik).abs();
+            }
+            mean += correlation(self.kernel, h, &self.hyper.theta) * wi;
+        }
+        let offset = self.prior.as_ref().map_or(0.0, |p| p.at(x));
+        offset + self.y_mean + self.y_sd * (self.mu + self.hyper.alpha * mean)
+    }
+
     fn predict_with(&self, x: &[f64], a: &mut [f64]) -> Prediction {
         let (n, d) = (self.n, self.d);
         // A point of another dimension would be silently cut short by the zips below.
@@ -638,8 +678,9 @@ impl Gp {
                 .map(|(p, q)| p * q)
                 .sum::<f64>();
         let var = self.v * (self.hyper.alpha - aa + trend * trend / self.one_minv_one);
+        let offset = self.prior.as_ref().map_or(0.0, |p| p.at(x));
         Prediction {
-            mean: self.y_mean + self.y_sd * mean,
+            mean: offset + self.y_mean + self.y_sd * mean,
             sd: self.y_sd * var.max(0.0).sqrt(),
         }
     }

@@ -43,6 +43,7 @@ pub mod lbfgs;
 pub mod lhs;
 pub mod normal;
 pub mod optimizer;
+pub mod prior;
 pub mod record;
 pub mod run;
 pub mod schedule;

@@ -4,6 +4,7 @@
 //! asking again continues exactly where an interrupted run stopped.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use engram_events::{Direction, Evaluation, InfillKind, Phase, TrialEvaluated};
 
@@ -12,6 +13,7 @@ use super::cmaes;
 use super::config::{BatchStrategy, BoConfig};
 use super::gp::{Gp, GpError};
 use super::lhs::maximin_lhs;
+use super::prior::{data_weight, fit_source, PriorMean};
 use super::rng::{Purpose, Rng};
 use super::schedule::AnchorFit;
 
@@ -112,10 +114,13 @@ pub struct Optimizer {
     latest_best_mean: Option<f64>,
     /// Cache of the latest anchor fit (derived from the observations, never state).
     anchor: Option<AnchorFit>,
+    /// The model of the transfer prior's source trials (derived from the configuration).
+    source: Option<Arc<Gp>>,
 }
 
 impl Optimizer {
-    /// A new run: draws the maximin LHS and appends the transferred points to it.
+    /// A new run: draws the maximin LHS and appends the transferred points to it (or
+    /// puts them first), and models the transfer prior's source trials, if any.
     pub fn new(config: BoConfig) -> Optimizer {
         // The builder refused this already; checked again where the arithmetic is.
         assert!(
@@ -124,8 +129,21 @@ impl Optimizer {
         );
         let n_lhs = config.budget.init as usize - config.transferred.len();
         let mut rng = Rng::stream(config.seed, Purpose::Design, 0);
-        let mut design = maximin_lhs(n_lhs, config.dim, &mut rng);
-        design.extend(config.transferred.iter().cloned());
+        let lhs = maximin_lhs(n_lhs, config.dim, &mut rng);
+        let mut design = Vec::with_capacity(config.budget.init as usize);
+        if config.transferred_first {
+            design.extend(config.transferred.iter().cloned());
+            design.extend(lhs);
+        } else {
+            design.extend(lhs);
+            design.extend(config.transferred.iter().cloned());
+        }
+        // A source that cannot be modelled (too few or degenerate trials) lends nothing:
+        // the run learns as a cold start does.
+        let source = config.prior.as_ref().and_then(|p| {
+            let mut rng = Rng::stream(config.seed, Purpose::SourcePrior, 0);
+            fit_source(p, &config.gp, &mut rng).ok().flatten()
+        });
         assert_eq!(
             design.len(),
             config.budget.init as usize,
@@ -140,6 +158,7 @@ impl Optimizer {
             recommendation: None,
             latest_best_mean: None,
             anchor: None,
+            source,
         }
     }
 
@@ -160,7 +179,7 @@ impl Optimizer {
         &self.config
     }
 
-    /// The initial design (LHS points, then transferred points).
+    /// The initial design (LHS points, then transferred points; or the reverse).
     pub fn design(&self) -> &[Vec<f64>] {
         &self.design
     }
@@ -194,8 +213,14 @@ impl Optimizer {
     /// The phase of iteration `it` under this run's budget.
     pub fn phase_of(&self, it: u32) -> Phase {
         let b = self.config.budget;
-        let n_lhs = b.init - self.config.transferred.len() as u32;
-        if it < n_lhs {
+        let n_transferred = self.config.transferred.len() as u32;
+        if it < b.init && self.config.transferred_first {
+            if it < n_transferred {
+                Phase::Transfer
+            } else {
+                Phase::Init
+            }
+        } else if it < b.init - n_transferred {
             Phase::Init
         } else if it < b.init {
             Phase::Transfer
@@ -240,9 +265,37 @@ impl Optimizer {
         out
     }
 
+    /// The transfer prior on data `x`, `y` (its weight: similarity × what the data say),
+    /// and the residuals `y − prior(x)` a model with that prior is fitted on; no prior
+    /// and `y` itself without a source or at weight 0.
+    fn residuals(&self, x: &[Vec<f64>], y: &[f64]) -> (Option<Arc<PriorMean>>, Vec<f64>) {
+        let (Some(source), Some(config)) = (&self.source, &self.config.prior) else {
+            return (None, y.to_vec());
+        };
+        let at: Vec<f64> = x.iter().map(|p| source.mean_at(p)).collect();
+        let weight = config.similarity_weight * data_weight(&at, y);
+        if weight <= 0.0 {
+            return (None, y.to_vec());
+        }
+        let residuals = y.iter().zip(&at).map(|(v, m)| v - weight * m).collect();
+        (
+            Some(Arc::new(PriorMean::new(source.clone(), weight))),
+            residuals,
+        )
+    }
+
+    /// `gp` with `prior` as its prior mean, if any.
+    fn with_prior(gp: Gp, prior: &Option<Arc<PriorMean>>) -> Gp {
+        match prior {
+            Some(p) => gp.with_prior_mean(p.clone()),
+            None => gp,
+        }
+    }
+
     /// The model of the proposals on data `x`, `y` (iterations `its`), by the run's
-    /// schedule: a full fit, or a few steps from the anchor's fit; on the kept points.
-    /// Returns the model and the points it holds.
+    /// schedule: a full fit, or a few steps from the anchor's fit; on the kept points,
+    /// with the transfer prior (if any) as its mean. Returns the model, the points it
+    /// holds and their residuals from the prior.
     fn proposal_model(
         &mut self,
         its: &[u32],
@@ -251,10 +304,11 @@ impl Optimizer {
         rng: &mut Rng,
     ) -> Result<ModelOnPoints, GpError> {
         let schedule = self.config.schedule;
-        let (kx, ky) = schedule.kept(x, y);
+        let (prior, r) = self.residuals(x, y);
+        let (kx, ky) = schedule.kept(x, &r);
         let Some(a) = schedule.anchor(x.len()) else {
             let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
-            return Ok((gp, kx, ky));
+            return Ok((Self::with_prior(gp, &prior), kx, ky));
         };
         let cached = self
             .anchor
@@ -264,7 +318,10 @@ impl Optimizer {
         let hyper = match cached {
             Some(h) => h,
             None => {
-                let (px, py) = schedule.kept(&x[..a], &y[..a]);
+                // The anchor's residuals use the prior weight its own prefix gives, so
+                // that its fit depends on the prefix alone (a resume refits it the same).
+                let (_, pr) = self.residuals(&x[..a], &y[..a]);
+                let (px, py) = schedule.kept(&x[..a], &pr);
                 let mut anchor_rng = Rng::stream(self.config.seed, Purpose::AnchorFit, a as u64);
                 match Gp::fit(&px, &py, &self.config.gp, &mut anchor_rng) {
                     Ok(gp) => {
@@ -278,13 +335,13 @@ impl Optimizer {
                     // rather than fall back to random points until the next anchor.
                     Err(_) => {
                         let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
-                        return Ok((gp, kx, ky));
+                        return Ok((Self::with_prior(gp, &prior), kx, ky));
                     }
                 }
             }
         };
         let gp = Gp::refine(&kx, &ky, &self.config.gp, &hyper, schedule.refine_iters)?;
-        Ok((gp, kx, ky))
+        Ok((Self::with_prior(gp, &prior), kx, ky))
     }
 
     /// The next point to evaluate, or `None` once the whole budget has been asked.
@@ -399,9 +456,11 @@ impl Optimizer {
         if x.len() < 2 {
             return Ok(None);
         }
-        let (kx, ky) = self.config.schedule.kept(&x, &y);
+        let (prior, r) = self.residuals(&x, &y);
+        let (kx, ky) = self.config.schedule.kept(&x, &r);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
-        Ok(Some((Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?, kx)))
+        let gp = Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?;
+        Ok(Some((Self::with_prior(gp, &prior), kx)))
     }
 
     fn predict_at(&self, unit: &[f64]) -> Result<Option<f64>, BoError> {
@@ -528,16 +587,20 @@ impl Optimizer {
             .map(|p| p.mean)
             .fold(f64::INFINITY, f64::min);
         if !self.pending.is_empty() {
+            // `y` holds residuals from the prior mean: so do the lies.
+            let prior = gp.prior_mean().cloned();
+            let offset = |p: &[f64]| prior.as_ref().map_or(0.0, |m| m.at(p));
             let y_min = y.iter().copied().fold(f64::INFINITY, f64::min);
             for p in self.pending.values() {
                 let lie = match self.config.batch {
-                    BatchStrategy::KrigingBeliever => gp.predict(p).mean,
+                    BatchStrategy::KrigingBeliever => gp.predict(p).mean - offset(p),
                     BatchStrategy::ConstantLiar => y_min,
                 };
                 x.push(p.clone());
                 y.push(lie);
             }
             gp = Gp::with_hyper(&x, &y, self.config.gp.kernel, gp.hyper().clone())?;
+            gp = Self::with_prior(gp, &prior);
         }
         let acquisition = Acquisition::new(&gp, self.criterion(), &x);
         let mut objective = |pop: &[Vec<f64>]| -> Vec<f64> {

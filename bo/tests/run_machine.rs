@@ -35,6 +35,8 @@ fn started(seed: u64, heap_seed: u64, parallel: u32) -> RunStarted {
         transferred: vec![],
         arm: "test".into(),
         heap_seed,
+        prior: None,
+        transferred_first: false,
     }
 }
 

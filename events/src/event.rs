@@ -122,6 +122,32 @@ pub struct TransferredPoint {
     pub final_mean: f64,
 }
 
+/// Most source trials one [`TransferPrior`] carries: three full runs of the paper's
+/// budget with room to spare, and small enough for one record.
+pub const PRIOR_POINTS_MAX: usize = 1_000;
+
+/// A similar object's experience handed to a new run as a prior for its model: the
+/// source runs' scored trials, and how much the new run should believe them.
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct TransferPrior {
+    /// The similar object the trials were made on.
+    pub from_object: String,
+    /// How much visual similarity lets the source count, in \[0, 1\] (1: the most
+    /// similar a known part can be; 0: the least, which fades the prior out).
+    pub similarity_weight: f64,
+    /// The source trials, each a point of the new run's unit cube and its score.
+    pub points: Vec<PriorPoint>,
+}
+
+/// One source trial of a [`TransferPrior`].
+#[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
+pub struct PriorPoint {
+    /// The parameters, in the unit cube of the new run's space.
+    pub unit_params: Vec<f64>,
+    /// The score the source object got there.
+    pub score: f64,
+}
+
 /// An object entered the robot's world, with the point cloud of its shape.
 #[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
 pub struct ObjectObserved {
@@ -167,6 +193,9 @@ impl ObjectObservedV1 {
 ///
 /// Schema v2 added [`arm`](RunStarted::arm) and [`heap_seed`](RunStarted::heap_seed);
 /// v1 records decode with an empty arm and a heap seed derived from the run seed.
+/// Schema v3 added [`prior`](RunStarted::prior) and
+/// [`transferred_first`](RunStarted::transferred_first); older records decode without a
+/// prior, their transferred points last.
 #[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
 pub struct RunStarted {
     /// The run's id.
@@ -200,6 +229,55 @@ pub struct RunStarted {
     /// or the reverse.
     #[serde(default)]
     pub heap_seed: u64,
+    /// A similar object's trials as a prior for the model (`None`: the paper's transfer
+    /// or a cold start).
+    #[serde(default)]
+    pub prior: Option<TransferPrior>,
+    /// Whether the transferred points open the initial design (tried first) instead of
+    /// closing it (the paper).
+    #[serde(default)]
+    pub transferred_first: bool,
+}
+
+/// Schema v2 of [`RunStarted`], kept to decode old logs.
+#[derive(Debug, Clone, PartialEq, Decode)]
+pub(crate) struct RunStartedV2 {
+    pub run: RunId,
+    pub object: String,
+    pub space: ParamSpace,
+    pub budget: Budget,
+    pub seed: u64,
+    pub beta: f64,
+    pub infill: InfillKind,
+    pub kernel: KernelKind,
+    pub direction: Direction,
+    pub parallel: u32,
+    pub transferred: Vec<TransferredPoint>,
+    pub arm: String,
+    pub heap_seed: u64,
+}
+
+impl RunStartedV2 {
+    /// The v3 event: no prior, transferred points last.
+    pub(crate) fn upgrade(self) -> RunStarted {
+        RunStarted {
+            run: self.run,
+            object: self.object,
+            space: self.space,
+            budget: self.budget,
+            seed: self.seed,
+            beta: self.beta,
+            infill: self.infill,
+            kernel: self.kernel,
+            direction: self.direction,
+            parallel: self.parallel,
+            transferred: self.transferred,
+            arm: self.arm,
+            heap_seed: self.heap_seed,
+            prior: None,
+            transferred_first: false,
+        }
+    }
 }
 
 /// Schema v1 of [`RunStarted`], kept to decode old logs.
@@ -219,10 +297,13 @@ pub(crate) struct RunStartedV1 {
 }
 
 impl RunStartedV1 {
-    /// The v2 event: no arm, the heap seed a v2 run of this seed gets by default.
+    /// The current event: no arm, the heap seed a v2 run of this seed gets by default,
+    /// no prior.
     pub(crate) fn upgrade(self) -> RunStarted {
         RunStarted {
             heap_seed: RunStarted::default_heap_seed(self.seed),
+            prior: None,
+            transferred_first: false,
             run: self.run,
             object: self.object,
             space: self.space,
@@ -459,7 +540,8 @@ impl EventType {
     /// The current schema version of this type's payload.
     pub fn schema_version(self) -> u16 {
         match self {
-            EventType::RunStarted | EventType::ObjectObserved => 2,
+            EventType::RunStarted => 3,
+            EventType::ObjectObserved => 2,
             _ => 1,
         }
     }

@@ -44,8 +44,8 @@ pub use codec::{BincodeCodec, Codec};
 pub use envelope::{DecodeError, EncodeError, Record};
 pub use event::{
     cloud_digest, Direction, EmbeddingComputed, Evaluation, Event, EventType, InfillKind,
-    KernelKind, ObjectObserved, ObjectSource, Phase, RunFinished, RunId, RunStarted, Termination,
-    TransferredPoint, TrialEvaluated,
+    KernelKind, ObjectObserved, ObjectSource, Phase, PriorPoint, RunFinished, RunId, RunStarted,
+    Termination, TransferPrior, TransferredPoint, TrialEvaluated, PRIOR_POINTS_MAX,
 };
 pub use origin::{check_cell_name, CellNameError, Origin, CELL_NAME_BYTES_MAX};
 pub use space::{Budget, ParamSpace, ParamSpec, SpaceDigest};

@@ -2,6 +2,7 @@
 
 use crate::event::{
     EmbeddingComputed, Event, ObjectObserved, RunFinished, RunStarted, TrialEvaluated,
+    PRIOR_POINTS_MAX,
 };
 use crate::space::ParamSpace;
 
@@ -266,6 +267,20 @@ impl RunStarted {
                 Some(self.space.dim()),
             )?;
             bounded("transferred.final_mean", t.final_mean, SCORE_ABS_MAX)?;
+        }
+        if let Some(prior) = &self.prior {
+            name("prior.from_object", &prior.from_object)?;
+            finite("prior.similarity_weight", prior.similarity_weight)?;
+            if !(0.0..=1.0).contains(&prior.similarity_weight) {
+                return Err(ValidationError::Inconsistent(
+                    "prior.similarity_weight must be in [0, 1]",
+                ));
+            }
+            limit("prior.points", prior.points.len(), PRIOR_POINTS_MAX)?;
+            for p in &prior.points {
+                unit_vector("prior.unit_params", &p.unit_params, Some(self.space.dim()))?;
+                bounded("prior.score", p.score, SCORE_ABS_MAX)?;
+            }
         }
         Ok(())
     }

@@ -82,8 +82,26 @@ fn run_started_v1_decodes_with_no_arm_and_the_default_heap_seed() {
     if let engram_events::Event::RunStarted(s) = &mut expected {
         s.arm = String::new();
         s.heap_seed = engram_events::RunStarted::default_heap_seed(s.seed);
+        s.prior = None;
+        s.transferred_first = false;
     }
     assert_eq!(decoded, expected);
+}
+
+#[test]
+fn run_started_v2_decodes_without_a_prior_and_with_transferred_points_last() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/run_started.v2.bin");
+    let golden = std::fs::read(&path).unwrap();
+    let record = envelope::decode(SEQ, &golden).unwrap();
+    let mut expected = samples::samples()
+        .into_iter()
+        .find(|e| e.event_type() == EventType::RunStarted)
+        .unwrap();
+    if let engram_events::Event::RunStarted(s) = &mut expected {
+        s.prior = None;
+        s.transferred_first = false;
+    }
+    assert_eq!(record.event, expected);
 }
 
 #[test]

@@ -171,10 +171,12 @@ pub async fn live(
             let source = match (count, step.arm.source) {
                 (0, _) => None,
                 (_, SourceChoice::Nearest) => {
-                    transfer_source(actors, name, count, space, Rank::Nearest).await?
+                    transfer_source(actors, name, count, space, Rank::Nearest, step.arm.prior)
+                        .await?
                 }
                 (_, SourceChoice::Farthest) => {
-                    transfer_source(actors, name, count, space, Rank::Farthest).await?
+                    transfer_source(actors, name, count, space, Rank::Farthest, step.arm.prior)
+                        .await?
                 }
                 (_, SourceChoice::Random) => Some(random_points(
                     config.plan.space.dim(),
@@ -185,8 +187,8 @@ pub async fn live(
             let run = actors
                 .read(|s| s.with_memories(|m| m.episodic().next_run_id()))
                 .await?;
-            let (transferred, from) = match source {
-                Some(s) => (s.points, Some((s.object, s.distance))),
+            let (transferred, prior, from) = match source {
+                Some(s) => (s.points, s.prior, Some((s.object, s.distance))),
                 None => {
                     if count > 0 {
                         tracing::warn!(
@@ -195,10 +197,12 @@ pub async fn live(
                             "no known part to transfer from yet: this run of the arm starts cold"
                         );
                     }
-                    (Vec::new(), None)
+                    (Vec::new(), None, None)
                 }
             };
-            let started = config.plan.started(run, name, k, &step.arm, transferred);
+            let started = config
+                .plan
+                .started(run, name, k, &step.arm, transferred, prior);
             // Refuse a bad configuration before anything is recorded.
             // (The configuration alone: the design is drawn once, by the actor that drives.)
             engram_bo::BoConfig::from_run_started(&started)

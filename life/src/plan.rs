@@ -1,7 +1,8 @@
 //! The plan of a life: its steps, and the configuration of every run it starts.
 
 use engram_events::{
-    Budget, Direction, InfillKind, KernelKind, ParamSpace, RunId, RunStarted, TransferredPoint,
+    Budget, Direction, InfillKind, KernelKind, ParamSpace, RunId, RunStarted, TransferPrior,
+    TransferredPoint,
 };
 use engram_rng::Rng;
 
@@ -38,6 +39,9 @@ pub struct Arm {
     pub source: SourceChoice,
     /// Infill criterion.
     pub infill: InfillKind,
+    /// Whether the source runs' trials become the prior mean of the run's model, and
+    /// the transferred sets open its design (beyond the paper).
+    pub prior: bool,
 }
 
 impl Arm {
@@ -49,6 +53,7 @@ impl Arm {
             transfer_count,
             source: SourceChoice::Nearest,
             infill: InfillKind::Eqi,
+            prior: false,
         }
     }
 }
@@ -103,7 +108,8 @@ impl RunPlan {
         Rng::derive(Rng::derive(self.seed, name).next_u64(), u64::from(k)).next_u64()
     }
 
-    /// The first event of run `run`, the `k`-th of `part` in `arm`.
+    /// The first event of run `run`, the `k`-th of `part` in `arm`, with what it took
+    /// from a similar part.
     pub fn started(
         &self,
         run: RunId,
@@ -111,6 +117,7 @@ impl RunPlan {
         k: u32,
         arm: &Arm,
         transferred: Vec<TransferredPoint>,
+        prior: Option<TransferPrior>,
     ) -> RunStarted {
         let seed = self.run_seed(part, k);
         RunStarted {
@@ -124,9 +131,11 @@ impl RunPlan {
             kernel: self.kernel,
             direction: Direction::Maximize,
             parallel: self.parallel,
-            transferred,
             arm: arm.name.clone(),
             heap_seed: RunStarted::default_heap_seed(seed),
+            transferred_first: arm.prior && !transferred.is_empty(),
+            transferred,
+            prior,
         }
     }
 }
@@ -160,11 +169,14 @@ mod tests {
             name: "transfer".into(),
             ..Arm::plain(3)
         };
-        let a = plan.started(4, "peg", 2, &cold, vec![]);
-        let b = plan.started(9, "peg", 2, &warm, vec![]);
+        let a = plan.started(4, "peg", 2, &cold, vec![], None);
+        let b = plan.started(9, "peg", 2, &warm, vec![], None);
         assert_eq!((a.seed, a.heap_seed), (b.seed, b.heap_seed));
-        assert_ne!(a.seed, plan.started(5, "peg", 3, &cold, vec![]).seed);
-        assert_ne!(a.seed, plan.started(5, "hex-nut", 2, &cold, vec![]).seed);
+        assert_ne!(a.seed, plan.started(5, "peg", 3, &cold, vec![], None).seed);
+        assert_ne!(
+            a.seed,
+            plan.started(5, "hex-nut", 2, &cold, vec![], None).seed
+        );
         assert_eq!((a.arm.as_str(), b.arm.as_str()), ("cold", "transfer"));
     }
 }

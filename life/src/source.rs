@@ -1,8 +1,10 @@
 //! Which known part lends its parameters to a new one.
 
-use engram_events::{SpaceDigest, TransferredPoint};
+use engram_events::{
+    Event, PriorPoint, SpaceDigest, TransferPrior, TransferredPoint, PRIOR_POINTS_MAX,
+};
 use engram_similarity_actor::{Nearest, Rank};
-use engram_store::ProceduralMemory;
+use engram_store::{ProceduralEntry, ProceduralMemory, Store, StoreError};
 
 use crate::error::LifeError;
 use crate::system::Actors;
@@ -16,6 +18,8 @@ pub struct Source {
     pub distance: f32,
     /// The parameter sets taken, best run first.
     pub points: Vec<TransferredPoint>,
+    /// The trials of the same runs as a prior for the new run's model, when asked for.
+    pub prior: Option<TransferPrior>,
 }
 
 /// The parts other than `part` with finished runs on `space`: the candidates.
@@ -46,18 +50,69 @@ pub fn random_points(dim: usize, count: usize, run_seed: u64) -> Source {
                 final_mean: 0.0,
             })
             .collect(),
+        prior: None,
     }
 }
 
+/// The similarity weight of a source at `distance` when the least similar candidate is
+/// at `farthest`: 1 − distance / farthest, in \[0, 1\] — the most similar a part can be
+/// counts fully, the least similar known part not at all. 1 when there is nothing to
+/// compare with (one candidate, or distances unknown).
+pub fn similarity_weight(distance: f32, farthest: f32) -> f64 {
+    if distance.is_finite() && farthest.is_finite() && farthest > 0.0 {
+        (1.0 - f64::from(distance) / f64::from(farthest)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    }
+}
+
+/// Every scored trial of the runs behind `entries` (own runs and other cells'), as
+/// points of the source's space, at most [`PRIOR_POINTS_MAX`], best run first.
+pub fn source_trials(
+    store: &Store,
+    entries: &[ProceduralEntry],
+) -> Result<Vec<PriorPoint>, StoreError> {
+    let seqs: Vec<u64> = store.with_memories(|m| {
+        let episodic = m.episodic();
+        entries
+            .iter()
+            .filter_map(|e| match &e.cell {
+                None => episodic.run(e.run),
+                Some(cell) => episodic.foreign_runs().get(&(cell.clone(), e.run)),
+            })
+            .flat_map(|r| r.trial_seqs.iter().copied())
+            .collect()
+    })?;
+    let mut points = Vec::with_capacity(seqs.len().min(PRIOR_POINTS_MAX));
+    for seq in seqs {
+        if points.len() == PRIOR_POINTS_MAX {
+            break;
+        }
+        if let Some(record) = store.get(seq)? {
+            if let Event::TrialEvaluated(t) = record.event {
+                if let Some(score) = t.score.filter(|s| s.is_finite()) {
+                    points.push(PriorPoint {
+                        unit_params: t.unit_params,
+                        score,
+                    });
+                }
+            }
+        }
+    }
+    Ok(points)
+}
+
 /// The most (`Rank::Nearest`) or least (`Rank::Farthest`) similar other part with
-/// finished runs on `space`, and its `count` best parameter sets (one per run); `None`
-/// when no part qualifies.
+/// finished runs on `space`, and its `count` best parameter sets (one per run); with
+/// `with_prior`, those runs' trials too, weighted by similarity. `None` when no part
+/// qualifies.
 pub async fn transfer_source(
     actors: &Actors,
     part: &str,
     count: usize,
     space: SpaceDigest,
     rank: Rank,
+    with_prior: bool,
 ) -> Result<Option<Source>, LifeError> {
     let procedural = actors
         .read(|s| s.with_memories(|m| m.procedural().clone()))
@@ -70,40 +125,70 @@ pub async fn transfer_source(
         .similarity
         .as_ref()
         .ok_or(LifeError::ActorGone("similarity"))?;
-    let nearest = similarity
-        .send(Nearest {
+    let ask = |rank: Rank| {
+        similarity.send(Nearest {
             object: part.to_string(),
-            among: Some(among),
+            among: Some(among.clone()),
             rank,
         })
-        .await
-        .map_err(|_| LifeError::ActorGone("similarity"))?
-        .map_err(|source| LifeError::Similarity {
-            what: format!("finding the part most similar to {part}"),
-            source,
-        })?;
-    Ok(nearest.map(|(object, distance)| {
-        let points = procedural
-            .ranked_in(&object, space)
-            .take(count)
-            .map(|e| TransferredPoint {
-                from_object: object.clone(),
-                from_run: e.run,
-                unit_params: e.best_unit_params.clone(),
-                final_mean: e.final_mean,
+    };
+    type Answer = Result<Option<(String, f32)>, engram_similarity_actor::SimilarityError>;
+    let found = |answer: Result<Answer, actix::MailboxError>| {
+        answer
+            .map_err(|_| LifeError::ActorGone("similarity"))?
+            .map_err(|source| LifeError::Similarity {
+                what: format!("finding the part most similar to {part}"),
+                source,
             })
-            .collect();
-        Source {
-            object,
-            distance,
-            points,
-        }
+    };
+    let Some((object, distance)) = found(ask(rank).await)? else {
+        return Ok(None);
+    };
+    let entries: Vec<ProceduralEntry> = procedural
+        .ranked_in(&object, space)
+        .take(count)
+        .cloned()
+        .collect();
+    let points = entries
+        .iter()
+        .map(|e| TransferredPoint {
+            from_object: object.clone(),
+            from_run: e.run,
+            unit_params: e.best_unit_params.clone(),
+            final_mean: e.final_mean,
+        })
+        .collect();
+    let prior = if with_prior {
+        let farthest = found(ask(Rank::Farthest).await)?.map_or(f32::NAN, |(_, d)| d);
+        let trials = actors.read(move |s| source_trials(s, &entries)).await?;
+        Some(TransferPrior {
+            from_object: object.clone(),
+            similarity_weight: similarity_weight(distance, farthest),
+            points: trials,
+        })
+    } else {
+        None
+    };
+    Ok(Some(Source {
+        object,
+        distance,
+        points,
+        prior,
     }))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_similarity_weight_runs_from_the_nearest_to_the_farthest() {
+        assert_eq!(similarity_weight(0.0, 10.0), 1.0);
+        assert!((similarity_weight(2.5, 10.0) - 0.75).abs() < 1e-9);
+        assert_eq!(similarity_weight(10.0, 10.0), 0.0);
+        assert_eq!(similarity_weight(3.0, f32::NAN), 1.0);
+        assert_eq!(similarity_weight(3.0, 0.0), 1.0);
+    }
 
     #[test]
     fn random_control_points_are_seeded_by_the_run_and_in_the_cube() {

@@ -42,6 +42,8 @@ fn started(run: u64, object: &str, from: Option<&str>) -> Event {
             .unwrap_or_default(),
         arm: String::new(),
         heap_seed: 0,
+        prior: None,
+        transferred_first: false,
     })
 }
 

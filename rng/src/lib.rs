@@ -29,6 +29,8 @@ pub enum Purpose {
     RandomControl,
     /// The full hyper-parameter fit at an anchor of the model schedule (index = its size).
     AnchorFit,
+    /// The model of a transfer prior's source trials (index 0).
+    SourcePrior,
 }
 
 impl Purpose {
@@ -41,6 +43,7 @@ impl Purpose {
             Purpose::Heap => u64::from_be_bytes(*b"p:heaps_"),
             Purpose::RandomControl => u64::from_be_bytes(*b"p:random"),
             Purpose::AnchorFit => u64::from_be_bytes(*b"p:anchor"),
+            Purpose::SourcePrior => u64::from_be_bytes(*b"p:source"),
         }
     }
 }

@@ -27,7 +27,7 @@ pub struct CellConfig {
 impl Default for CellConfig {
     fn default() -> Self {
         CellConfig {
-            parts_count: 18,
+            parts_count: 12,
             bin_half_extents_m: [0.12, 0.09],
             wall_height_m: 0.08,
             dt_s: 1.0 / 240.0,

@@ -22,11 +22,13 @@ fn small() -> SimConfig {
 fn parts_settle_inside_the_bin_and_at_rest() {
     for name in ["peg", "washer", "l-bracket", "cup", "bracket-vhacd"] {
         let part = parts::part(name).unwrap();
-        let cell = Cell::heap(part, &CellConfig::default(), &mut Rng::new(4));
+        let config = CellConfig::default();
+        let cell = Cell::heap(part, &config, &mut Rng::new(4));
         assert!(
-            cell.parts().len() >= 15,
-            "{name}: only {} of 18 parts stayed in the bin",
-            cell.parts().len()
+            cell.parts().len() + 2 >= config.parts_count,
+            "{name}: only {} of {} parts stayed in the bin",
+            cell.parts().len(),
+            config.parts_count
         );
         assert!(cell.at_rest(), "{name}: heap still moving");
         for p in cell.parts() {

@@ -163,7 +163,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
                     .read(|s| s.with_memories(|m| m.episodic().next_run_id()))
                     .await?;
                 // The paper's settings (β 0.7, Matérn 3/2), seeds per object and run.
-                let started = plan.started(run, object, k, &Arm::plain(0), Vec::new());
+                let started = plan.started(run, object, k, &Arm::plain(0), Vec::new(), None);
                 actors
                     .append(vec![Event::RunStarted(started.clone())])
                     .await?;

@@ -110,6 +110,17 @@ fn arm_from(transfer_count: usize, source: SourceChoice, infill: InfillKind) -> 
         transfer_count,
         source,
         infill,
+        prior: false,
+    }
+}
+
+/// Engram's transfer (issue 14): `transfer_count` sets of the most similar part tried
+/// first, and the trials of the same runs as the prior mean of the model — `prior-3`.
+fn prior_arm(transfer_count: usize) -> Arm {
+    Arm {
+        name: format!("prior-{transfer_count}"),
+        prior: true,
+        ..arm_from(transfer_count, SourceChoice::Nearest, InfillKind::Eqi)
     }
 }
 
@@ -182,6 +193,11 @@ pub fn plan(which: Which, runs: u32) -> Vec<Step> {
                         arm: arm_from(3, source, InfillKind::Eqi),
                     });
                 }
+                s.push(Step {
+                    part: p.into(),
+                    runs,
+                    arm: prior_arm(3),
+                });
             }
             for count in [1, 5] {
                 s.push(step("peg", runs, count, InfillKind::Eqi));
@@ -326,7 +342,7 @@ mod tests {
                 .filter(|s| s.part == part)
                 .map(|s| s.arm.name.as_str())
                 .collect();
-            for want in ["cold", "transfer-3", "farthest-3", "random-3"] {
+            for want in ["cold", "transfer-3", "farthest-3", "random-3", "prior-3"] {
                 assert!(arms.contains(&want), "{part}: {arms:?}");
             }
         }
@@ -335,7 +351,12 @@ mod tests {
             .filter(|s| s.part == "peg" && s.arm.source == SourceChoice::Nearest)
             .map(|s| s.arm.transfer_count)
             .collect();
-        assert_eq!(dose, vec![0, 3, 1, 5]);
+        assert_eq!(dose, vec![0, 3, 3, 1, 5]);
+        let prior: Vec<&Step> = p.iter().filter(|s| s.arm.prior).collect();
+        assert_eq!(prior.len(), TRANSFER_PARTS.len());
+        assert!(prior
+            .iter()
+            .all(|s| s.arm.transfer_count == 3 && s.arm.source == SourceChoice::Nearest));
         assert_eq!(plan(Which::Paired, 1)[3].runs, 5, "peg-xl can lend 5 sets");
     }
 

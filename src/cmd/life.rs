@@ -84,6 +84,10 @@ pub enum TransferArg {
     Nearest,
     /// Cold start.
     Off,
+    /// Beyond the paper: the most similar part's sets tried first, and its runs' trials
+    /// as the prior mean of the model (weighted by similarity and by the new part's own
+    /// trials).
+    Prior,
 }
 
 /// Infill criteria of `life`.
@@ -181,10 +185,11 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         name: String::new(),
         source: engram_life::SourceChoice::Nearest,
         transfer_count: match args.transfer {
-            TransferArg::Nearest => args.transfer_count,
+            TransferArg::Nearest | TransferArg::Prior => args.transfer_count,
             TransferArg::Off => 0,
         },
         infill: args.infill.into(),
+        prior: matches!(args.transfer, TransferArg::Prior),
     };
     let parts = args
         .parts

@@ -257,6 +257,8 @@ fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<R
         transferred: Vec::new(),
         arm: String::new(),
         heap_seed: RunStarted::default_heap_seed(seed),
+        prior: None,
+        transferred_first: false,
     };
     store.append(&Event::RunStarted(started.clone()))?;
     eprintln!("run {run} on {} started (seed {seed})", started.object);

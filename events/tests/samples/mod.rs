@@ -52,6 +52,21 @@ pub fn samples() -> Vec<Event> {
             }],
             arm: "transfer".into(),
             heap_seed: 99,
+            prior: Some(TransferPrior {
+                from_object: "washer".into(),
+                similarity_weight: 0.8,
+                points: vec![
+                    PriorPoint {
+                        unit_params: vec![0.25, 0.75],
+                        score: 60.0,
+                    },
+                    PriorPoint {
+                        unit_params: vec![0.5, 0.125],
+                        score: 13.5,
+                    },
+                ],
+            }),
+            transferred_first: true,
         }),
         Event::TrialEvaluated(TrialEvaluated {
             run: 3,
