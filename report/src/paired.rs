@@ -90,10 +90,17 @@ pub struct Comparison {
     pub metric: Metric,
     /// Pairs.
     pub pairs: usize,
+    /// Mean over pairs of the arm's value.
+    pub arm_mean: f64,
+    /// Mean over pairs of the baseline's value.
+    pub baseline_mean: f64,
     /// Mean over pairs of (arm − baseline).
     pub mean_diff: f64,
     /// Bootstrap 95 % interval of the mean difference (percentile).
     pub ci95: (f64, f64),
+    /// Bootstrap 95 % interval of `arm_mean / baseline_mean`, pairs resampled together
+    /// (the "at most half of cold's trials" is read on it).
+    pub ratio_ci95: (f64, f64),
     /// Two-sided paired sign-flip permutation p-value.
     pub p_value: f64,
 }
@@ -149,6 +156,28 @@ pub fn bootstrap_ci(d: &[f64], rng: &mut Rng) -> (f64, f64) {
     (at(0.025), at(0.975))
 }
 
+/// Bootstrap percentile 95 % interval of mean(arm) / mean(baseline) over `pairs`
+/// (arm value, baseline value), resampling pairs together.
+pub fn bootstrap_ratio_ci(pairs: &[(f64, f64)], rng: &mut Rng) -> (f64, f64) {
+    if pairs.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = pairs.len();
+    let mut ratios: Vec<f64> = (0..BOOTSTRAP_SAMPLES)
+        .map(|_| {
+            let (a, b) = (0..n).fold((0.0, 0.0), |(a, b), _| {
+                let (x, y) = pairs[rng.below(n)];
+                (a + x, b + y)
+            });
+            a / b
+        })
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let last = ratios.len() - 1;
+    let at = |q: f64| ratios[((q * last as f64).round() as usize).min(last)];
+    (at(0.025), at(0.975))
+}
+
 /// Two-sided paired sign-flip p-value of the mean of `d`: exact for up to
 /// [`EXACT_PAIRS_MAX`] pairs, else from [`PERMUTATIONS`] random flips (+1 smoothing).
 pub fn sign_flip_p(d: &[f64], rng: &mut Rng) -> f64 {
@@ -180,6 +209,31 @@ pub fn sign_flip_p(d: &[f64], rng: &mut Rng) -> f64 {
     (extreme as f64 + 1.0) / (PERMUTATIONS as f64 + 1.0)
 }
 
+/// The comparison of `arm` on `metric` from its (arm, baseline) value pairs.
+fn comparison(
+    arm: &str,
+    part: Option<&String>,
+    metric: Metric,
+    values: &[(f64, f64)],
+    rng: &mut Rng,
+) -> Comparison {
+    let d: Vec<f64> = values.iter().map(|(a, b)| a - b).collect();
+    let arms: Vec<f64> = values.iter().map(|v| v.0).collect();
+    let bases: Vec<f64> = values.iter().map(|v| v.1).collect();
+    Comparison {
+        arm: arm.to_string(),
+        part: part.cloned(),
+        metric,
+        pairs: d.len(),
+        arm_mean: mean(&arms),
+        baseline_mean: mean(&bases),
+        mean_diff: mean(&d),
+        ci95: bootstrap_ci(&d, rng),
+        ratio_ci95: bootstrap_ratio_ci(values, rng),
+        p_value: sign_flip_p(&d, rng),
+    }
+}
+
 /// Every arm against `baseline` on every metric, per part and pooled over parts.
 pub fn compare(runs: &[RunRecord], baseline: &str, seed: u64) -> (Vec<Comparison>, Pairing) {
     let pairing = pair(runs, baseline);
@@ -195,33 +249,17 @@ pub fn compare(runs: &[RunRecord], baseline: &str, seed: u64) -> (Vec<Comparison
                 if a != arm {
                     continue;
                 }
-                let d: Vec<f64> = pairs
+                let values: Vec<(f64, f64)> = pairs
                     .iter()
                     .filter_map(|(x, b)| {
                         let (x, b) = (by_id.get(x)?, by_id.get(b)?);
-                        Some(value(metric, x, b)? - value(metric, b, b)?)
+                        Some((value(metric, x, b)?, value(metric, b, b)?))
                     })
                     .collect();
-                pooled.extend_from_slice(&d);
-                out.push(Comparison {
-                    arm: arm.clone(),
-                    part: Some(part.clone()),
-                    metric,
-                    pairs: d.len(),
-                    mean_diff: mean(&d),
-                    ci95: bootstrap_ci(&d, &mut rng),
-                    p_value: sign_flip_p(&d, &mut rng),
-                });
+                pooled.extend_from_slice(&values);
+                out.push(comparison(arm, Some(part), metric, &values, &mut rng));
             }
-            out.push(Comparison {
-                arm: arm.clone(),
-                part: None,
-                metric,
-                pairs: pooled.len(),
-                mean_diff: mean(&pooled),
-                ci95: bootstrap_ci(&pooled, &mut rng),
-                p_value: sign_flip_p(&pooled, &mut rng),
-            });
+            out.push(comparison(arm, None, metric, &pooled, &mut rng));
         }
     }
     (out, pairing)
@@ -238,6 +276,17 @@ mod tests {
         assert!((sign_flip_p(&[1.0, 2.0, 3.0, 4.0], &mut rng) - 2.0 / 16.0).abs() < 1e-12);
         // Symmetric differences: every flip is as extreme as the data.
         assert!((sign_flip_p(&[1.0, -1.0], &mut rng) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_ratio_interval_brackets_a_halving() {
+        let mut rng = Rng::new(3);
+        let pairs: Vec<(f64, f64)> = (0..24)
+            .map(|i| (10.0 + f64::from(i % 3), 20.0 + 2.0 * f64::from(i % 3)))
+            .collect();
+        let (lo, hi) = bootstrap_ratio_ci(&pairs, &mut rng);
+        assert!(lo <= 0.5 && hi >= 0.5 && hi - lo < 0.02, "{lo} {hi}");
+        assert!(bootstrap_ratio_ci(&[], &mut rng).0.is_nan());
     }
 
     #[test]

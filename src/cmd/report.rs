@@ -203,20 +203,25 @@ fn paired_section(runs: &[RunRecord]) -> String {
         "\n## Paired comparisons: arm − {BASELINE_ARM} (same part, same seed)\n\n\
          Mean paired difference, bootstrap 95 % interval ({} resamples), two-sided paired \
          sign-flip p-value (exact up to {} pairs).\n\n\
-         | arm | part | metric | pairs | mean diff | 95 % CI | p |\n|---|---|---|---|---|---|---|\n",
+         | arm | part | metric | pairs | arm mean | {BASELINE_ARM} mean | mean diff | 95 % CI | arm / {BASELINE_ARM} [95 % CI] | p |\n|---|---|---|---|---|---|---|---|---|---|\n",
         engram_report::paired::BOOTSTRAP_SAMPLES,
         engram_report::paired::EXACT_PAIRS_MAX
     );
     for c in &comparisons {
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {:+.2} | [{:+.2}, {:+.2}] | {:.4} |\n",
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {:+.2} | [{:+.2}, {:+.2}] | {:.2} [{:.2}, {:.2}] | {:.4} |\n",
             c.arm,
             c.part.as_deref().unwrap_or("**pooled**"),
             c.metric.name(),
             c.pairs,
+            c.arm_mean,
+            c.baseline_mean,
             c.mean_diff,
             c.ci95.0,
             c.ci95.1,
+            c.arm_mean / c.baseline_mean,
+            c.ratio_ci95.0,
+            c.ratio_ci95.1,
             c.p_value
         ));
     }
@@ -399,7 +404,7 @@ mod tests {
             run(2, "transfer-3", 9, 20.0),
         ]);
         assert!(
-            md.contains("| transfer-3 | **pooled** | final mean (%) | 1 | +10.00"),
+            md.contains("| transfer-3 | **pooled** | final mean (%) | 1 | 20.00 | 10.00 | +10.00 | [+10.00, +10.00] | 2.00 [2.00, 2.00] |"),
             "{md}"
         );
         assert!(md.contains("run 2 (peg, transfer-3)"), "{md}");
