@@ -39,9 +39,11 @@ pub struct Arm {
     pub source: SourceChoice,
     /// Infill criterion.
     pub infill: InfillKind,
-    /// Whether the source runs' trials become the prior mean of the run's model, and
-    /// the transferred sets open its design (beyond the paper).
+    /// Whether the source runs' trials become the prior mean of the run's model
+    /// (beyond the paper).
     pub prior: bool,
+    /// Whether the transferred sets open the design instead of closing it.
+    pub transferred_first: bool,
 }
 
 impl Arm {
@@ -54,6 +56,7 @@ impl Arm {
             source: SourceChoice::Nearest,
             infill: InfillKind::Eqi,
             prior: false,
+            transferred_first: false,
         }
     }
 }
@@ -133,7 +136,7 @@ impl RunPlan {
             parallel: self.parallel,
             arm: arm.name.clone(),
             heap_seed: RunStarted::default_heap_seed(seed),
-            transferred_first: arm.prior && !transferred.is_empty(),
+            transferred_first: arm.transferred_first && !transferred.is_empty(),
             transferred,
             prior,
         }

@@ -44,8 +44,9 @@ fn main() {
         times.push(t.elapsed().as_secs_f64());
     }
     println!(
-        "depth image 160×120 by ray casting: median {:.2} ms (50 frames, 18-part heap)",
-        1e3 * median(times)
+        "depth image 160×120 by ray casting: median {:.2} ms (50 frames, {}-part heap)",
+        1e3 * median(times),
+        config.cell.parts_count
     );
 
     println!("part            CPU s/attempt  CPU s/evaluation (15)  heap build+settle s  score median [min, max] over 5 seeds");

@@ -111,15 +111,34 @@ fn arm_from(transfer_count: usize, source: SourceChoice, infill: InfillKind) -> 
         source,
         infill,
         prior: false,
+        transferred_first: false,
     }
 }
 
-/// Engram's transfer (issue 14): `transfer_count` sets of the most similar part tried
-/// first, and the trials of the same runs as the prior mean of the model — `prior-3`.
-fn prior_arm(transfer_count: usize) -> Arm {
+/// Engram's transfer (issue 14): `transfer_count` sets of the `source` part tried
+/// first, and the trials of the same runs as the prior mean of the model — `prior-3`
+/// from the most similar part; `prior-farthest-3`, from the least similar, is its
+/// negative control (its similarity weight is 0: only the sets remain).
+fn prior_arm(transfer_count: usize, source: SourceChoice) -> Arm {
+    let name = match source {
+        SourceChoice::Nearest => format!("prior-{transfer_count}"),
+        SourceChoice::Farthest => format!("prior-farthest-{transfer_count}"),
+        SourceChoice::Random => format!("prior-random-{transfer_count}"),
+    };
     Arm {
-        name: format!("prior-{transfer_count}"),
+        name,
         prior: true,
+        transferred_first: true,
+        ..arm_from(transfer_count, source, InfillKind::Eqi)
+    }
+}
+
+/// The paper's transfer with the sets tried first (no prior): what the position of the
+/// sets alone does — `first-3`.
+fn first_arm(transfer_count: usize) -> Arm {
+    Arm {
+        name: format!("first-{transfer_count}"),
+        transferred_first: true,
         ..arm_from(transfer_count, SourceChoice::Nearest, InfillKind::Eqi)
     }
 }
@@ -196,11 +215,26 @@ pub fn plan(which: Which, runs: u32) -> Vec<Step> {
                 s.push(Step {
                     part: p.into(),
                     runs,
-                    arm: prior_arm(3),
+                    arm: prior_arm(3, SourceChoice::Nearest),
                 });
             }
             for count in [1, 5] {
                 s.push(step("peg", runs, count, InfillKind::Eqi));
+            }
+            // Controls of Engram's transfer, after the rest so that a log of the earlier
+            // plan continues unchanged: the sets first without the prior, and the prior
+            // arm on the least similar part.
+            for p in TRANSFER_PARTS {
+                s.push(Step {
+                    part: p.into(),
+                    runs,
+                    arm: first_arm(3),
+                });
+                s.push(Step {
+                    part: p.into(),
+                    runs,
+                    arm: prior_arm(3, SourceChoice::Farthest),
+                });
             }
             s
         }
@@ -342,7 +376,15 @@ mod tests {
                 .filter(|s| s.part == part)
                 .map(|s| s.arm.name.as_str())
                 .collect();
-            for want in ["cold", "transfer-3", "farthest-3", "random-3", "prior-3"] {
+            for want in [
+                "cold",
+                "transfer-3",
+                "farthest-3",
+                "random-3",
+                "prior-3",
+                "first-3",
+                "prior-farthest-3",
+            ] {
                 assert!(arms.contains(&want), "{part}: {arms:?}");
             }
         }
@@ -351,12 +393,17 @@ mod tests {
             .filter(|s| s.part == "peg" && s.arm.source == SourceChoice::Nearest)
             .map(|s| s.arm.transfer_count)
             .collect();
-        assert_eq!(dose, vec![0, 3, 3, 1, 5]);
+        assert_eq!(dose, vec![0, 3, 3, 1, 5, 3]);
         let prior: Vec<&Step> = p.iter().filter(|s| s.arm.prior).collect();
-        assert_eq!(prior.len(), TRANSFER_PARTS.len());
+        assert_eq!(prior.len(), 2 * TRANSFER_PARTS.len());
         assert!(prior
             .iter()
-            .all(|s| s.arm.transfer_count == 3 && s.arm.source == SourceChoice::Nearest));
+            .all(|s| s.arm.transfer_count == 3 && s.arm.transferred_first));
+        let first = p.iter().filter(|s| s.arm.name == "first-3");
+        assert!(first
+            .clone()
+            .all(|s| s.arm.transferred_first && !s.arm.prior));
+        assert_eq!(first.count(), TRANSFER_PARTS.len());
         assert_eq!(plan(Which::Paired, 1)[3].runs, 5, "peg-xl can lend 5 sets");
     }
 
