@@ -170,13 +170,23 @@ pub async fn live(
             let count = step.arm.transfer_count;
             let source = match (count, step.arm.source) {
                 (0, _) => None,
-                (_, SourceChoice::Nearest) => {
-                    transfer_source(actors, name, count, space, Rank::Nearest, step.arm.prior)
-                        .await?
-                }
-                (_, SourceChoice::Farthest) => {
-                    transfer_source(actors, name, count, space, Rank::Farthest, step.arm.prior)
-                        .await?
+                (_, choice @ (SourceChoice::Nearest | SourceChoice::Farthest)) => {
+                    let rank = if choice == SourceChoice::Nearest {
+                        Rank::Nearest
+                    } else {
+                        Rank::Farthest
+                    };
+                    let arm = &step.arm;
+                    transfer_source(
+                        actors,
+                        name,
+                        count,
+                        space,
+                        rank,
+                        arm.prior,
+                        arm.from_arm.as_deref(),
+                    )
+                    .await?
                 }
                 (_, SourceChoice::Random) => Some(random_points(
                     config.plan.space.dim(),

@@ -44,6 +44,9 @@ pub struct Arm {
     pub prior: bool,
     /// Whether the transferred sets open the design instead of closing it.
     pub transferred_first: bool,
+    /// Only runs of this arm lend (experiments: `cold`, so that every arm draws on the
+    /// same source runs whatever ran before it); `None`: every finished run.
+    pub from_arm: Option<String>,
 }
 
 impl Arm {
@@ -57,6 +60,7 @@ impl Arm {
             infill: InfillKind::Eqi,
             prior: false,
             transferred_first: false,
+            from_arm: None,
         }
     }
 }

@@ -22,13 +22,32 @@ pub struct Source {
     pub prior: Option<TransferPrior>,
 }
 
-/// The parts other than `part` with finished runs on `space`: the candidates.
-pub fn candidates(procedural: &ProceduralMemory, part: &str, space: SpaceDigest) -> Vec<String> {
+/// The finished runs of `object` on `space` that may lend, best first: every run, or
+/// only those of arm `from_arm`.
+pub fn lending<'a>(
+    procedural: &'a ProceduralMemory,
+    object: &str,
+    space: SpaceDigest,
+    from_arm: Option<&'a str>,
+) -> impl Iterator<Item = &'a ProceduralEntry> {
+    procedural
+        .ranked_in(object, space)
+        .filter(move |e| from_arm.is_none_or(|a| e.arm == a))
+}
+
+/// The parts other than `part` with finished runs on `space` (of arm `from_arm`, when
+/// given): the candidates.
+pub fn candidates(
+    procedural: &ProceduralMemory,
+    part: &str,
+    space: SpaceDigest,
+    from_arm: Option<&str>,
+) -> Vec<String> {
     procedural
         .objects()
         .keys()
         .filter(|name| name.as_str() != part)
-        .filter(|name| procedural.ranked_in(name, space).next().is_some())
+        .filter(|name| lending(procedural, name, space, from_arm).next().is_some())
         .cloned()
         .collect()
 }
@@ -104,8 +123,8 @@ pub fn source_trials(
 
 /// The most (`Rank::Nearest`) or least (`Rank::Farthest`) similar other part with
 /// finished runs on `space`, and its `count` best parameter sets (one per run); with
-/// `with_prior`, those runs' trials too, weighted by similarity. `None` when no part
-/// qualifies.
+/// `with_prior`, those runs' trials too, weighted by similarity. Only runs of arm
+/// `from_arm` lend, when given. `None` when no part qualifies.
 pub async fn transfer_source(
     actors: &Actors,
     part: &str,
@@ -113,11 +132,12 @@ pub async fn transfer_source(
     space: SpaceDigest,
     rank: Rank,
     with_prior: bool,
+    from_arm: Option<&str>,
 ) -> Result<Option<Source>, LifeError> {
     let procedural = actors
         .read(|s| s.with_memories(|m| m.procedural().clone()))
         .await?;
-    let among = candidates(&procedural, part, space);
+    let among = candidates(&procedural, part, space, from_arm);
     if among.is_empty() {
         return Ok(None);
     }
@@ -144,8 +164,7 @@ pub async fn transfer_source(
     let Some((object, distance)) = found(ask(rank).await)? else {
         return Ok(None);
     };
-    let entries: Vec<ProceduralEntry> = procedural
-        .ranked_in(&object, space)
+    let entries: Vec<ProceduralEntry> = lending(&procedural, &object, space, from_arm)
         .take(count)
         .cloned()
         .collect();
@@ -180,6 +199,85 @@ pub async fn transfer_source(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A procedural memory of finished runs (part, arm, final score) on `space`.
+    fn memory(runs: &[(&str, &str, f64)], space: &engram_events::ParamSpace) -> ProceduralMemory {
+        use engram_events::{Budget, Direction, InfillKind, KernelKind, Record, RunFinished};
+        use engram_events::{RunStarted, Termination};
+        use engram_store::Projection;
+        let mut m = ProceduralMemory::default();
+        for (run, (part, arm, score)) in runs.iter().enumerate() {
+            let run = run as u64;
+            let started = RunStarted {
+                run,
+                object: part.to_string(),
+                space: space.clone(),
+                budget: Budget::PAPER,
+                seed: run,
+                beta: 0.7,
+                infill: InfillKind::Eqi,
+                kernel: KernelKind::Matern32,
+                direction: Direction::Maximize,
+                parallel: 1,
+                transferred: vec![],
+                arm: arm.to_string(),
+                heap_seed: run,
+                prior: None,
+                transferred_first: false,
+            };
+            let finished = RunFinished {
+                run,
+                object: part.to_string(),
+                best_unit_params: vec![0.5],
+                best_params: vec![0.5],
+                predicted: None,
+                final_scores: vec![*score],
+                termination: Termination::Completed,
+            };
+            for (i, event) in [Event::RunStarted(started), Event::RunFinished(finished)]
+                .into_iter()
+                .enumerate()
+            {
+                m.apply(&Record {
+                    seq: 2 * run + i as u64,
+                    recorded_at_us: 0,
+                    origin: None,
+                    event,
+                });
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn an_arm_that_learns_from_cold_runs_ignores_what_other_arms_added() {
+        let space = engram_events::ParamSpace {
+            params: vec![engram_events::ParamSpec {
+                name: "x".into(),
+                low: 0.0,
+                high: 1.0,
+                unit: String::new(),
+            }],
+        };
+        let m = memory(
+            &[
+                ("peg", "cold", 40.0),
+                ("peg", "transfer-3", 90.0),
+                ("peg", "cold", 50.0),
+                ("washer", "transfer-3", 70.0),
+            ],
+            &space,
+        );
+        let d = space.digest();
+        let all: Vec<f64> = lending(&m, "peg", d, None).map(|e| e.final_mean).collect();
+        assert_eq!(all, [90.0, 50.0, 40.0]);
+        let cold: Vec<f64> = lending(&m, "peg", d, Some("cold"))
+            .map(|e| e.final_mean)
+            .collect();
+        assert_eq!(cold, [50.0, 40.0]);
+        assert_eq!(candidates(&m, "box", d, None), ["peg", "washer"]);
+        assert_eq!(candidates(&m, "box", d, Some("cold")), ["peg"]);
+    }
 
     #[test]
     fn the_similarity_weight_runs_from_the_nearest_to_the_farthest() {

@@ -112,6 +112,9 @@ fn arm_from(transfer_count: usize, source: SourceChoice, infill: InfillKind) -> 
         infill,
         prior: false,
         transferred_first: false,
+        // Every arm learns from the sources' cold runs: an arm run later must not draw
+        // on runs an earlier arm added to its source.
+        from_arm: Some("cold".into()),
     }
 }
 
@@ -399,6 +402,7 @@ mod tests {
         assert!(prior
             .iter()
             .all(|s| s.arm.transfer_count == 3 && s.arm.transferred_first));
+        assert!(p.iter().all(|s| s.arm.from_arm.as_deref() == Some("cold")));
         let first = p.iter().filter(|s| s.arm.name == "first-3");
         assert!(first
             .clone()

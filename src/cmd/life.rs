@@ -191,6 +191,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         infill: args.infill.into(),
         prior: matches!(args.transfer, TransferArg::Prior),
         transferred_first: matches!(args.transfer, TransferArg::Prior),
+        from_arm: None,
     };
     let parts = args
         .parts
