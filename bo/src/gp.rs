@@ -573,8 +573,11 @@ impl Gp {
 
     /// This model, fitted on the residuals `y − prior(x)`, predicting `prior(x)` plus its
     /// own posterior mean: the prior shifts the mean, never the variance.
-    pub fn with_prior_mean(mut self, prior: Arc<PriorMean>) -> Gp {
-        self.prior = Some(prior);
+    /// `None` leaves the model as it is.
+    pub fn with_prior_mean(mut self, prior: Option<Arc<PriorMean>>) -> Gp {
+        if prior.is_some() {
+            self.prior = prior;
+        }
         self
     }
 
@@ -628,28 +631,14 @@ impl Gp {
     /// The posterior mean alone at one point (no variance: cheaper by a triangular
     /// solve), prior mean included.
     pub fn mean_at(&self, x: &[f64]) -> f64 {
-        let d = self.d;
-        assert_eq!(
-            x.len(),
-            d,
-            "GP of dimension {d} asked at a point of dimension {}",
-            x.len()
-        );
-        let mut h = [0.0f64; DIM_MAX];
-        let h = &mut h[..d];
-        let mut mean = 0.0;
-        for (xi, wi) in self.x.chunks_exact(d).zip(&self.w) {
-            for ((hk, xk), xik) in h.iter_mut().zip(x).zip(xi) {
-                *hk = (xk - xik).abs();
-            }
-            mean += correlation(self.kernel, h, &self.hyper.theta) * wi;
-        }
-        let offset = self.prior.as_ref().map_or(0.0, |p| p.at(x));
-        offset + self.y_mean + self.y_sd * (self.mu + self.hyper.alpha * mean)
+        let weighted = self.correlations(x, |_, _| {});
+        self.mean_from(x, weighted)
     }
 
-    fn predict_with(&self, x: &[f64], a: &mut [f64]) -> Prediction {
-        let (n, d) = (self.n, self.d);
+    /// The correlations of `x` with every observation, each handed to `each` (its
+    /// index, its value); returns their sum weighted by the model's weights.
+    fn correlations(&self, x: &[f64], mut each: impl FnMut(usize, f64)) -> f64 {
+        let d = self.d;
         // A point of another dimension would be silently cut short by the zips below.
         assert_eq!(
             x.len(),
@@ -657,19 +646,33 @@ impl Gp {
             "GP of dimension {d} asked at a point of dimension {}",
             x.len()
         );
-        assert!(d <= DIM_MAX && a.len() == n);
+        assert!(d <= DIM_MAX);
         let mut h = [0.0f64; DIM_MAX];
         let h = &mut h[..d];
-        let mut mean = 0.0;
-        for ((xi, wi), ai) in self.x.chunks_exact(d).zip(&self.w).zip(a.iter_mut()) {
+        let mut weighted = 0.0;
+        for (i, (xi, wi)) in self.x.chunks_exact(d).zip(&self.w).enumerate() {
             for ((hk, xk), xik) in h.iter_mut().zip(x).zip(xi) {
                 *hk = (xk - xik).abs();
             }
             let r = correlation(self.kernel, h, &self.hyper.theta);
-            mean += r * wi;
-            *ai = self.hyper.alpha * r;
+            weighted += r * wi;
+            each(i, r);
         }
-        let mean = self.mu + self.hyper.alpha * mean;
+        weighted
+    }
+
+    /// The posterior mean at `x` in the units of the observations, prior mean included,
+    /// from the weighted correlations.
+    fn mean_from(&self, x: &[f64], weighted: f64) -> f64 {
+        let offset = self.prior.as_ref().map_or(0.0, |p| p.at(x));
+        offset + self.y_mean + self.y_sd * (self.mu + self.hyper.alpha * weighted)
+    }
+
+    fn predict_with(&self, x: &[f64], a: &mut [f64]) -> Prediction {
+        let n = self.n;
+        assert_eq!(a.len(), n);
+        let alpha = self.hyper.alpha;
+        let weighted = self.correlations(x, |i, r| a[i] = alpha * r);
         dense::forward_solve(&self.l, n, a);
         let aa: f64 = a.iter().map(|v| v * v).sum();
         let trend: f64 = 1.0
@@ -678,9 +681,8 @@ impl Gp {
                 .map(|(p, q)| p * q)
                 .sum::<f64>();
         let var = self.v * (self.hyper.alpha - aa + trend * trend / self.one_minv_one);
-        let offset = self.prior.as_ref().map_or(0.0, |p| p.at(x));
         Prediction {
-            mean: offset + self.y_mean + self.y_sd * mean,
+            mean: self.mean_from(x, weighted),
             sd: self.y_sd * var.max(0.0).sqrt(),
         }
     }

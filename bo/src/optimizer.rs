@@ -284,14 +284,6 @@ impl Optimizer {
         )
     }
 
-    /// `gp` with `prior` as its prior mean, if any.
-    fn with_prior(gp: Gp, prior: &Option<Arc<PriorMean>>) -> Gp {
-        match prior {
-            Some(p) => gp.with_prior_mean(p.clone()),
-            None => gp,
-        }
-    }
-
     /// The model of the proposals on data `x`, `y` (iterations `its`), by the run's
     /// schedule: a full fit, or a few steps from the anchor's fit; on the kept points,
     /// with the transfer prior (if any) as its mean. Returns the model, the points it
@@ -308,7 +300,7 @@ impl Optimizer {
         let (kx, ky) = schedule.kept(x, &r);
         let Some(a) = schedule.anchor(x.len()) else {
             let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
-            return Ok((Self::with_prior(gp, &prior), kx, ky));
+            return Ok((gp.with_prior_mean(prior.clone()), kx, ky));
         };
         let cached = self
             .anchor
@@ -335,13 +327,13 @@ impl Optimizer {
                     // rather than fall back to random points until the next anchor.
                     Err(_) => {
                         let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
-                        return Ok((Self::with_prior(gp, &prior), kx, ky));
+                        return Ok((gp.with_prior_mean(prior.clone()), kx, ky));
                     }
                 }
             }
         };
         let gp = Gp::refine(&kx, &ky, &self.config.gp, &hyper, schedule.refine_iters)?;
-        Ok((Self::with_prior(gp, &prior), kx, ky))
+        Ok((gp.with_prior_mean(prior.clone()), kx, ky))
     }
 
     /// The next point to evaluate, or `None` once the whole budget has been asked.
@@ -460,7 +452,7 @@ impl Optimizer {
         let (kx, ky) = self.config.schedule.kept(&x, &r);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
         let gp = Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?;
-        Ok(Some((Self::with_prior(gp, &prior), kx)))
+        Ok(Some((gp.with_prior_mean(prior.clone()), kx)))
     }
 
     fn predict_at(&self, unit: &[f64]) -> Result<Option<f64>, BoError> {
@@ -600,7 +592,7 @@ impl Optimizer {
                 y.push(lie);
             }
             gp = Gp::with_hyper(&x, &y, self.config.gp.kernel, gp.hyper().clone())?;
-            gp = Self::with_prior(gp, &prior);
+            gp = gp.with_prior_mean(prior.clone());
         }
         let acquisition = Acquisition::new(&gp, self.criterion(), &x);
         let mut objective = |pop: &[Vec<f64>]| -> Vec<f64> {
