@@ -79,11 +79,14 @@ fn value(metric: Metric, run: &RunRecord, cold: &RunRecord) -> Option<f64> {
     }
 }
 
-/// One comparison: an arm against the baseline on one metric, for one part or pooled.
+/// One comparison: an arm against another (the baseline, or a control) on one metric,
+/// for one part or pooled.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
     /// The arm compared.
     pub arm: String,
+    /// The arm it is compared with.
+    pub against: String,
     /// The part, or `None` pooled over parts.
     pub part: Option<String>,
     /// The metric.
@@ -92,9 +95,9 @@ pub struct Comparison {
     pub pairs: usize,
     /// Mean over pairs of the arm's value.
     pub arm_mean: f64,
-    /// Mean over pairs of the baseline's value.
+    /// Mean over pairs of the other arm's value.
     pub baseline_mean: f64,
-    /// Mean over pairs of (arm − baseline).
+    /// Mean over pairs of (arm − other arm).
     pub mean_diff: f64,
     /// Bootstrap 95 % interval of the mean difference (percentile).
     pub ci95: (f64, f64),
@@ -209,9 +212,10 @@ pub fn sign_flip_p(d: &[f64], rng: &mut Rng) -> f64 {
     (extreme as f64 + 1.0) / (PERMUTATIONS as f64 + 1.0)
 }
 
-/// The comparison of `arm` on `metric` from its (arm, baseline) value pairs.
+/// The comparison of `arm` with `against` on `metric` from their value pairs.
 fn comparison(
     arm: &str,
+    against: &str,
     part: Option<&String>,
     metric: Metric,
     values: &[(f64, f64)],
@@ -222,6 +226,7 @@ fn comparison(
     let bases: Vec<f64> = values.iter().map(|v| v.1).collect();
     Comparison {
         arm: arm.to_string(),
+        against: against.to_string(),
         part: part.cloned(),
         metric,
         pairs: d.len(),
@@ -237,32 +242,62 @@ fn comparison(
 /// Every arm against `baseline` on every metric, per part and pooled over parts.
 pub fn compare(runs: &[RunRecord], baseline: &str, seed: u64) -> (Vec<Comparison>, Pairing) {
     let pairing = pair(runs, baseline);
-    let by_id: BTreeMap<u64, &RunRecord> = runs.iter().map(|r| (r.run, r)).collect();
-    let arms: std::collections::BTreeSet<String> =
-        pairing.pairs.keys().map(|(_, arm)| arm.clone()).collect();
-    let mut out = Vec::new();
+    let arms: std::collections::BTreeSet<&str> =
+        pairing.pairs.keys().map(|(_, arm)| arm.as_str()).collect();
     let mut rng = Rng::new(seed);
-    for arm in &arms {
-        for metric in Metric::ALL {
-            let mut pooled = Vec::new();
-            for ((part, a), pairs) in &pairing.pairs {
-                if a != arm {
-                    continue;
-                }
-                let values: Vec<(f64, f64)> = pairs
-                    .iter()
-                    .filter_map(|(x, b)| {
-                        let (x, b) = (by_id.get(x)?, by_id.get(b)?);
-                        Some((value(metric, x, b)?, value(metric, b, b)?))
-                    })
-                    .collect();
-                pooled.extend_from_slice(&values);
-                out.push(comparison(arm, Some(part), metric, &values, &mut rng));
-            }
-            out.push(comparison(arm, None, metric, &pooled, &mut rng));
+    let out = arms
+        .into_iter()
+        .flat_map(|arm| contrast(runs, arm, baseline, baseline, &mut rng))
+        .collect();
+    (out, pairing)
+}
+
+/// `arm` against `against` on every metric, per part and pooled over parts, on the runs
+/// of a part whose seed both arms and `baseline` have: `baseline`'s run of that seed sets
+/// the target of [`Metric::TrialsToColdFinal`] for both. With `against == baseline` this
+/// is the comparison with cold; with a control (`farthest-3` against `transfer-3`) it
+/// asks whether the source's similarity, not only carrying sets, pays. Empty when no
+/// part has such a triple.
+pub fn contrast(
+    runs: &[RunRecord],
+    arm: &str,
+    against: &str,
+    baseline: &str,
+    rng: &mut Rng,
+) -> Vec<Comparison> {
+    let of = |name: &str| -> BTreeMap<(&str, u64), &RunRecord> {
+        runs.iter()
+            .filter(|r| r.arm == name)
+            .map(|r| ((r.object.as_str(), r.seed), r))
+            .collect()
+    };
+    let (others, bases) = (of(against), of(baseline));
+    // (part → runs of `arm` with their partners), parts in order.
+    let mut triples: BTreeMap<&str, Vec<(&RunRecord, &RunRecord, &RunRecord)>> = BTreeMap::new();
+    for r in runs.iter().filter(|r| r.arm == arm) {
+        let key = (r.object.as_str(), r.seed);
+        if let (Some(o), Some(b)) = (others.get(&key), bases.get(&key)) {
+            triples.entry(key.0).or_default().push((r, o, b));
         }
     }
-    (out, pairing)
+    let mut out = Vec::new();
+    if triples.is_empty() {
+        return out;
+    }
+    for metric in Metric::ALL {
+        let mut pooled = Vec::new();
+        for (part, t) in &triples {
+            let values: Vec<(f64, f64)> = t
+                .iter()
+                .filter_map(|(x, o, b)| Some((value(metric, x, b)?, value(metric, o, b)?)))
+                .collect();
+            pooled.extend_from_slice(&values);
+            let part = part.to_string();
+            out.push(comparison(arm, against, Some(&part), metric, &values, rng));
+        }
+        out.push(comparison(arm, against, None, metric, &pooled, rng));
+    }
+    out
 }
 
 #[cfg(test)]
@@ -287,6 +322,66 @@ mod tests {
         let (lo, hi) = bootstrap_ratio_ci(&pairs, &mut rng);
         assert!(lo <= 0.5 && hi >= 0.5 && hi - lo < 0.02, "{lo} {hi}");
         assert!(bootstrap_ratio_ci(&[], &mut rng).0.is_nan());
+    }
+
+    fn run(run: u64, arm: &str, seed: u64, scores: &[f64]) -> RunRecord {
+        RunRecord {
+            run,
+            object: "peg".into(),
+            infill: engram_events::InfillKind::Eqi,
+            transferred_from: None,
+            transferred: 0,
+            trials: scores
+                .iter()
+                .enumerate()
+                .map(|(i, s)| crate::analysis::TrialPoint {
+                    iteration: i as u32,
+                    phase: Phase::Init,
+                    score: Some(*s),
+                    wall_us: 1,
+                })
+                .collect(),
+            final_scores: Some(vec![*scores.last().unwrap_or(&0.0)]),
+            budget: scores.len() as u32,
+            arm: arm.into(),
+            seed,
+        }
+    }
+
+    #[test]
+    fn a_contrast_pairs_two_arms_by_seed_and_measures_both_against_the_cold_target() {
+        let runs = [
+            run(0, "cold", 1, &[10.0, 20.0, 30.0, 40.0]),
+            run(1, "cold", 2, &[10.0, 10.0, 10.0, 50.0]),
+            run(2, "near", 1, &[40.0, 40.0, 40.0, 40.0]),
+            run(3, "far", 1, &[10.0, 10.0, 40.0, 40.0]),
+            run(4, "near", 2, &[50.0, 50.0, 50.0, 50.0]),
+            // No "far" run of seed 2, and a "far" run without a cold partner.
+            run(5, "far", 7, &[0.0; 4]),
+        ];
+        let c = contrast(&runs, "near", "far", "cold", &mut Rng::new(1));
+        let get = |m: Metric, part: Option<&str>| {
+            c.iter()
+                .find(|c| c.metric == m && c.part.as_deref() == part)
+                .expect("a row")
+        };
+        let trials = get(Metric::TrialsToColdFinal, None);
+        // Seed 1 only: cold's final max(Q3) is 32.5 (Q3 of 10, 20, 30, 40); "near" is
+        // there at once, "far" at its 4th trial (Q3 of 10, 10, 40 is 25).
+        assert_eq!(
+            (trials.pairs, trials.arm_mean, trials.baseline_mean),
+            (1, 1.0, 4.0)
+        );
+        assert_eq!(
+            (trials.arm.as_str(), trials.against.as_str()),
+            ("near", "far")
+        );
+        let fin = get(Metric::FinalMean, Some("peg"));
+        assert_eq!((fin.pairs, fin.mean_diff), (1, 0.0));
+        assert!(contrast(&runs, "near", "none", "cold", &mut Rng::new(1)).is_empty());
+        // Against cold itself, it is the comparison with cold: both seeds pair.
+        let cold = contrast(&runs, "near", "cold", "cold", &mut Rng::new(1));
+        assert!(cold.iter().all(|c| c.pairs == 2), "{cold:?}");
     }
 
     #[test]

@@ -44,6 +44,11 @@ pub struct Args {
     /// Runs driven at once (each exactly as it would be alone); default: the cores.
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
+    /// Only these arms of the plan (comma-separated names, e.g. `transfer-3,random-3`);
+    /// the `cold` runs, the sources of every arm, are always kept. A later call with
+    /// more arms continues the same log: a run's seeds do not depend on what ran before.
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+    arms: Vec<String>,
 }
 
 /// The experiments of the paper (and one beyond it).
@@ -245,6 +250,28 @@ pub fn plan(which: Which, runs: u32) -> Vec<Step> {
     }
 }
 
+/// The steps of `steps` whose arm is named in `arms`, and the `cold` steps (the sources);
+/// all of them when `arms` is empty. A name no step has is an error naming the known ones.
+pub fn select(steps: Vec<Step>, arms: &[String]) -> anyhow::Result<Vec<Step>> {
+    if arms.is_empty() {
+        return Ok(steps);
+    }
+    let mut known: Vec<&str> = steps.iter().map(|s| s.arm.name.as_str()).collect();
+    known.dedup();
+    let mut seen = std::collections::BTreeSet::new();
+    known.retain(|n| seen.insert(*n));
+    if let Some(bad) = arms.iter().find(|a| !known.contains(&a.as_str())) {
+        anyhow::bail!(
+            "--arms: this experiment has no arm {bad:?}; its arms are {}",
+            known.join(", ")
+        );
+    }
+    Ok(steps
+        .into_iter()
+        .filter(|s| s.arm.name == "cold" || arms.contains(&s.arm.name))
+        .collect())
+}
+
 /// `engram experiment`: runs (or resumes) an experiment on the log in `data`, comparing
 /// parts with PointNet and the model found for `data`.
 pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
@@ -257,6 +284,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         seed,
         out,
         jobs,
+        arms,
     } = args;
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     anyhow::ensure!((1..=64).contains(&jobs), "--jobs must be 1 to 64");
@@ -278,7 +306,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     }
     let setup = Setup {
         config: LifeConfig {
-            steps: plan(which, runs),
+            steps: select(plan(which, runs), &arms)?,
             by_arm: true,
             plan: RunPlan::paper(engram_life::grasp_space(), budget, seed),
             attempts: attempts as u32,
@@ -409,6 +437,28 @@ mod tests {
             .all(|s| s.arm.transferred_first && !s.arm.prior));
         assert_eq!(first.count(), TRANSFER_PARTS.len());
         assert_eq!(plan(Which::Paired, 1)[3].runs, 5, "peg-xl can lend 5 sets");
+    }
+
+    #[test]
+    fn arms_select_steps_and_keep_the_sources_and_an_unknown_arm_is_named() {
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let all = plan(Which::Paired, 2);
+        assert_eq!(select(all.clone(), &[]).unwrap().len(), all.len());
+        let some = select(all.clone(), &names(&["random-3", "transfer-1"])).unwrap();
+        assert_eq!(some.iter().filter(|s| s.arm.name == "cold").count(), 6);
+        assert_eq!(some.iter().filter(|s| s.arm.name == "random-3").count(), 4);
+        assert_eq!(
+            some.iter().filter(|s| s.arm.name == "transfer-1").count(),
+            1
+        );
+        assert_eq!(some.len(), 11);
+        let err = select(all, &names(&["transfer-3", "prior-9"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("\"prior-9\"") && err.contains("first-3"),
+            "{err}"
+        );
     }
 
     #[test]

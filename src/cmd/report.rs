@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use engram_events::Event;
 use engram_report::analysis::{self, LogFacts, RunRecord, STEPS};
+use engram_report::paired::Comparison;
 use engram_report::plot::{self, Figure, Panel, Series};
 use engram_report::tables;
 
@@ -15,7 +16,35 @@ pub struct Args {
     /// Output directory.
     #[arg(long, value_name = "DIR", default_value = "report")]
     out: PathBuf,
+    /// An arm against another on the same seeds, `ARM:AGAINST` (repeatable; default: the
+    /// paired experiment's transfers against their controls, [`CONTRASTS`]).
+    #[arg(long = "contrast", value_name = "ARM:AGAINST", value_parser = parse_contrast)]
+    contrasts: Vec<(String, String)>,
 }
+
+/// `ARM:AGAINST` → (arm, against); both names non-empty and different.
+fn parse_contrast(s: &str) -> Result<(String, String), String> {
+    match s.split_once(':') {
+        Some((a, b)) if !a.is_empty() && !b.is_empty() && a != b => {
+            Ok((a.to_string(), b.to_string()))
+        }
+        _ => Err(format!(
+            "{s:?} is not ARM:AGAINST with two different arm names (e.g. transfer-3:farthest-3)"
+        )),
+    }
+}
+
+/// The arm-against-arm contrasts shown by default when the log has both arms: each
+/// transfer against its negative control on the same seeds (similarity or luck?), what
+/// the prior adds to the sets tried first, and the dose.
+pub const CONTRASTS: [(&str, &str); 6] = [
+    ("transfer-3", "farthest-3"),
+    ("transfer-3", "random-3"),
+    ("first-3", "prior-farthest-3"),
+    ("prior-3", "prior-farthest-3"),
+    ("prior-3", "first-3"),
+    ("transfer-5", "transfer-1"),
+];
 
 const SPAN: f64 = 0.75;
 
@@ -202,29 +231,11 @@ fn paired_section(runs: &[RunRecord]) -> String {
     let mut md = format!(
         "\n## Paired comparisons: arm − {BASELINE_ARM} (same part, same seed)\n\n\
          Mean paired difference, bootstrap 95 % interval ({} resamples), two-sided paired \
-         sign-flip p-value (exact up to {} pairs).\n\n\
-         | arm | part | metric | pairs | arm mean | {BASELINE_ARM} mean | mean diff | 95 % CI | arm / {BASELINE_ARM} [95 % CI] | p |\n|---|---|---|---|---|---|---|---|---|---|\n",
+         sign-flip p-value (exact up to {} pairs).\n\n",
         engram_report::paired::BOOTSTRAP_SAMPLES,
         engram_report::paired::EXACT_PAIRS_MAX
     );
-    for c in &comparisons {
-        md.push_str(&format!(
-            "| {} | {} | {} | {} | {:.2} | {:.2} | {:+.2} | [{:+.2}, {:+.2}] | {:.2} [{:.2}, {:.2}] | {:.4} |\n",
-            c.arm,
-            c.part.as_deref().unwrap_or("**pooled**"),
-            c.metric.name(),
-            c.pairs,
-            c.arm_mean,
-            c.baseline_mean,
-            c.mean_diff,
-            c.ci95.0,
-            c.ci95.1,
-            c.arm_mean / c.baseline_mean,
-            c.ratio_ci95.0,
-            c.ratio_ci95.1,
-            c.p_value
-        ));
-    }
+    md.push_str(&comparison_table(&comparisons));
     if !pairing.unpaired.is_empty() {
         let list: Vec<String> = pairing
             .unpaired
@@ -239,8 +250,61 @@ fn paired_section(runs: &[RunRecord]) -> String {
     md
 }
 
+/// Comparisons as a markdown table: means of both arms, the paired difference with its
+/// interval, the ratio with its interval, the p-value.
+fn comparison_table(comparisons: &[Comparison]) -> String {
+    let mut md = String::from(
+        "| arm | against | part | metric | pairs | arm mean | against mean | mean diff | 95 % CI | arm / against [95 % CI] | p |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for c in comparisons {
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {:.2} | {:.2} | {:+.2} | [{:+.2}, {:+.2}] | {:.2} [{:.2}, {:.2}] | {:.4} |\n",
+            c.arm,
+            c.against,
+            c.part.as_deref().unwrap_or("**pooled**"),
+            c.metric.name(),
+            c.pairs,
+            c.arm_mean,
+            c.baseline_mean,
+            c.mean_diff,
+            c.ci95.0,
+            c.ci95.1,
+            c.arm_mean / c.baseline_mean,
+            c.ratio_ci95.0,
+            c.ratio_ci95.1,
+            c.p_value
+        ));
+    }
+    md
+}
+
+/// Arm-against-arm contrasts on the same seeds (`contrasts`, those whose arms the log
+/// has); the trials metric counts to the `cold` run of the seed for both arms.
+fn contrast_section(runs: &[RunRecord], contrasts: &[(String, String)]) -> String {
+    let mut rng = engram_rng::Rng::new(2);
+    let rows: Vec<Comparison> = contrasts
+        .iter()
+        .flat_map(|(a, b)| engram_report::paired::contrast(runs, a, b, BASELINE_ARM, &mut rng))
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    format!(
+        "\n## Arm against arm (same part, same seed)\n\n\
+         Each transfer against its control on the runs of a part whose seed both arms and \
+         {BASELINE_ARM} have; trials count to that {BASELINE_ARM} run's final max(Q3) for \
+         both. Statistics as above.\n\n{}",
+        comparison_table(&rows)
+    )
+}
+
 /// The report as markdown (tables; figures linked by file name).
-pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
+pub fn markdown(
+    facts: &LogFacts,
+    contrasts: &[(String, String)],
+    figure_names: &[String],
+) -> String {
     let mut md = String::from("# Engram report\n\n");
     md.push_str(&format!(
         "{} finished runs, {} trials.\n\n",
@@ -264,6 +328,7 @@ pub fn markdown(facts: &LogFacts, figure_names: &[String]) -> String {
     md.push_str("\n## Cost, and trials to 90 % of each run's own final max(Q3)\n\n");
     md.push_str(&tables::costs(&analysis::cost_rows(&facts.runs)));
     md.push_str(&paired_section(&facts.runs));
+    md.push_str(&contrast_section(&facts.runs, contrasts));
     let carried = engram_report::transferred::rows(&facts.runs, 1);
     if !carried.is_empty() {
         md.push_str(
@@ -300,7 +365,15 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         write(out, name, fig).with_context(|| format!("writing figure {name}"))?;
         names.push(name.clone());
     }
-    let md = markdown(&facts, &names);
+    let contrasts: Vec<(String, String)> = if args.contrasts.is_empty() {
+        CONTRASTS
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect()
+    } else {
+        args.contrasts.clone()
+    };
+    let md = markdown(&facts, &contrasts, &names);
     let file = out.join("report.md");
     std::fs::write(&file, &md).with_context(|| format!("writing {}", file.display()))?;
     print!("{md}");
@@ -315,7 +388,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
-    use super::{file_stem, matched_arms, paired_section};
+    use super::{contrast_section, file_stem, matched_arms, paired_section};
     use engram_report::analysis::{RunRecord, TrialPoint};
     use engram_report::plot::Figure;
 
@@ -404,10 +477,40 @@ mod tests {
             run(2, "transfer-3", 9, 20.0),
         ]);
         assert!(
-            md.contains("| transfer-3 | **pooled** | final mean (%) | 1 | 20.00 | 10.00 | +10.00 | [+10.00, +10.00] | 2.00 [2.00, 2.00] |"),
+            md.contains("| transfer-3 | cold | **pooled** | final mean (%) | 1 | 20.00 | 10.00 | +10.00 | [+10.00, +10.00] | 2.00 [2.00, 2.00] |"),
             "{md}"
         );
         assert!(md.contains("run 2 (peg, transfer-3)"), "{md}");
+        let runs = [
+            run(0, "cold", 1, 10.0),
+            run(1, "transfer-3", 1, 30.0),
+            run(2, "farthest-3", 1, 20.0),
+        ];
+        let pairs = |v: &[(&str, &str)]| -> Vec<(String, String)> {
+            v.iter()
+                .map(|(a, b)| (a.to_string(), b.to_string()))
+                .collect()
+        };
+        let md = contrast_section(
+            &runs,
+            &pairs(&[("transfer-3", "farthest-3"), ("prior-3", "first-3")]),
+        );
+        assert!(
+            md.contains("| transfer-3 | farthest-3 | **pooled** | final mean (%) | 1 | 30.00 | 20.00 | +10.00 |"),
+            "{md}"
+        );
+        assert!(
+            !md.contains("prior-3"),
+            "arms the log lacks are not shown: {md}"
+        );
+        assert_eq!(
+            contrast_section(&runs, &pairs(&[("prior-3", "first-3")])),
+            ""
+        );
+        assert!(super::parse_contrast("transfer-3:farthest-3").is_ok());
+        for bad in ["transfer-3", ":x", "a:a", "a:"] {
+            assert!(super::parse_contrast(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]
