@@ -169,28 +169,10 @@ fn the_shipped_model_pairs_the_near_identical_parts() {
 }
 
 #[test]
-fn finetuning_retrains_the_head_and_keeps_the_features() {
+fn finetuning_through_conv5_moves_the_distances_and_the_head_alone_keeps_them() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("ft.safetensors");
-    let msg = ok(
-        dir.path(),
-        &[
-            "similarity",
-            "finetune",
-            "--steps",
-            "2",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-    );
-    assert!(
-        msg.contains("fine-tuned the head on 15 parts: 2 steps"),
-        "{msg}"
-    );
-    // Early layers frozen: the embeddings, hence the distances, are the pre-trained ones.
-    let base = ok(
-        dir.path(),
-        &[
+    let query = |model: Option<&std::path::Path>| -> Vec<f64> {
+        let mut args = vec![
             "similarity",
             "query",
             "--part",
@@ -198,24 +180,11 @@ fn finetuning_retrains_the_head_and_keeps_the_features() {
             "--top",
             "3",
             "--json",
-        ],
-    );
-    let tuned = ok(
-        dir.path(),
-        &[
-            "similarity",
-            "query",
-            "--part",
-            "peg",
-            "--top",
-            "3",
-            "--json",
-            "--model",
-            out.to_str().unwrap(),
-        ],
-    );
-    let dist = |s: &str| -> Vec<f64> {
-        let v: serde_json::Value = serde_json::from_str(s).unwrap();
+        ];
+        if let Some(m) = model {
+            args.extend(["--model", m.to_str().unwrap()]);
+        }
+        let v: serde_json::Value = serde_json::from_str(&ok(dir.path(), &args)).unwrap();
         v["nearest"]
             .as_array()
             .unwrap()
@@ -223,13 +192,37 @@ fn finetuning_retrains_the_head_and_keeps_the_features() {
             .map(|n| n["distance"].as_f64().unwrap())
             .collect()
     };
-    let (a, b) = (dist(&base), dist(&tuned));
-    assert!(
-        a.iter()
-            .zip(&b)
-            .all(|(x, y)| (x - y).abs() < 1e-3 * x.abs().max(1.0)),
-        "{a:?} vs {b:?}"
-    );
+    let base = query(None);
+    for (layers, said) in [
+        ("head", "fine-tuned the head on 15 parts: 2 steps"),
+        (
+            "conv5",
+            "fine-tuned conv5 and the head on 15 parts: 2 steps",
+        ),
+    ] {
+        let out = dir.path().join(format!("ft-{layers}.safetensors"));
+        let msg = ok(
+            dir.path(),
+            &[
+                "similarity",
+                "finetune",
+                "--steps",
+                "2",
+                "--layers",
+                layers,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        assert!(msg.contains(said), "{msg}");
+        let tuned = query(Some(&out));
+        let same = base
+            .iter()
+            .zip(&tuned)
+            .all(|(x, y)| (x - y).abs() < 1e-3 * x.abs().max(1.0));
+        // The head alone leaves the embedding, hence the distances; conv5 moves them.
+        assert_eq!(same, layers == "head", "{layers}: {base:?} vs {tuned:?}");
+    }
 }
 
 #[test]

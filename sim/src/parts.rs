@@ -297,9 +297,93 @@ pub fn catalogue() -> &'static [Part] {
     CATALOGUE.get_or_init(generated)
 }
 
-/// A built-in part by name.
+/// A built-in part by name: the catalogue's or a held-out one.
 pub fn part(name: &str) -> Option<&'static Part> {
-    catalogue().iter().find(|p| p.name == name)
+    catalogue()
+        .iter()
+        .chain(held_out())
+        .find(|p| p.name == name)
+}
+
+/// Held-out parts, each paired with the catalogue part it was drawn after
+/// ([`HELD_OUT_SIBLINGS`]) and differing from it in shape — not only in scale or
+/// collision model, as the paper's pairs do. No model is trained on them (training
+/// draws on [`catalogue`]), so retrieval measured on them is retrieval of parts never
+/// seen; the robot can learn them as new arrivals (`engram life --parts square-nut`).
+pub fn held_out() -> &'static [Part] {
+    static HELD_OUT: OnceLock<Vec<Part>> = OnceLock::new();
+    HELD_OUT.get_or_init(generated_held_out)
+}
+
+/// Each held-out part and the catalogue part it was drawn after.
+pub const HELD_OUT_SIBLINGS: [(&str, &str); 8] = [
+    ("square-nut", "hex-nut"),
+    ("hex-bar", "peg"),
+    ("flanged-peg", "peg"),
+    ("t-bracket", "bracket"),
+    ("z-bracket", "l-bracket"),
+    ("bushing", "washer"),
+    ("flat-bar", "plate"),
+    ("long-clip", "clip"),
+];
+
+fn generated_held_out() -> Vec<Part> {
+    vec![
+        from_pieces(
+            "square-nut",
+            "square nut, 40 mm across, 12 mm thick (the hex-nut with 4 sides)",
+            ring(4, 0.01, 0.02, 0.012, 0.0),
+        ),
+        from_pieces(
+            "hex-bar",
+            "hexagonal bar, 24 mm × 60 mm (the peg with 6 faces)",
+            vec![prism(6, 0.012, 0.06, [0.0; 3], 0)],
+        ),
+        from_pieces(
+            "flanged-peg",
+            "peg, 24 mm × 54 mm, with a 40 mm flange 6 mm thick at one end",
+            vec![
+                prism(16, 0.012, 0.054, [0.003, 0.0, 0.0], 0),
+                prism(16, 0.02, 0.006, [-0.027, 0.0, 0.0], 0),
+            ],
+        ),
+        from_pieces(
+            "t-bracket",
+            "inverted-T bracket, 60 × 30 × 43 mm, 6 mm sheet (the bracket's web moved to the middle)",
+            vec![
+                cuboid([0.0, 0.0, 0.0], [0.03, 0.015, 0.003]),
+                cuboid([0.0, 0.0, 0.02], [0.003, 0.015, 0.02]),
+            ],
+        ),
+        from_pieces(
+            "z-bracket",
+            "Z bracket, 50 × 24 × 40 mm, 5 mm sheet (the l-bracket with a top flange)",
+            vec![
+                cuboid([0.0, 0.0, 0.0], [0.025, 0.012, 0.0025]),
+                cuboid([-0.0225, 0.0, 0.0175], [0.0025, 0.012, 0.0175]),
+                cuboid([-0.045, 0.0, 0.035], [0.02, 0.012, 0.0025]),
+            ],
+        ),
+        from_pieces(
+            "bushing",
+            "bushing, 32 mm outer, 16 mm inner, 20 mm long (a thick washer)",
+            ring(8, 0.008, 0.016, 0.02, 0.0),
+        ),
+        from_pieces(
+            "flat-bar",
+            "flat bar, 70 × 16 × 6 mm (a narrow plate)",
+            vec![cuboid([0.0; 3], [0.035, 0.008, 0.003])],
+        ),
+        from_pieces(
+            "long-clip",
+            "U-shaped clip with 50 mm legs, 40 × 50 × 10 mm",
+            vec![
+                cuboid([0.0, 0.0, 0.0], [0.02, 0.005, 0.005]),
+                cuboid([-0.015, 0.025, 0.0], [0.005, 0.025, 0.005]),
+                cuboid([0.015, 0.025, 0.0], [0.005, 0.025, 0.005]),
+            ],
+        ),
+    ]
 }
 
 /// A user's part from an OBJ or STL file (coordinates × `scale`), centred, with a

@@ -56,6 +56,39 @@ fn the_catalogue_has_the_paper_kinds_of_pairs() {
 }
 
 #[test]
+fn held_out_parts_are_new_names_each_drawn_after_a_catalogue_part_and_differ_in_shape() {
+    let catalogue: Vec<&str> = parts::catalogue().iter().map(|p| p.name.as_str()).collect();
+    assert!(parts::held_out().len() >= 6);
+    for (p, (name, sibling)) in parts::held_out().iter().zip(parts::HELD_OUT_SIBLINGS) {
+        assert_eq!(p.name, name);
+        assert!(!catalogue.contains(&name), "{name} is in the catalogue");
+        let s = parts::part(sibling).expect("the sibling is a catalogue part");
+        assert!(catalogue.contains(&sibling));
+        assert!(std::ptr::eq(parts::part(name).unwrap(), p), "found by name");
+        // Not a copy and not a scaled copy: the surface's RMS radius about its centroid
+        // per unit of extent (invariant under scaling) differs.
+        let shape = |q: &parts::Part| {
+            let (lo, hi) = q.mesh.bounds();
+            let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max);
+            let pts = q.mesh.sample_surface(4000, &mut Rng::new(5));
+            let c = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).sum::<f32>() / pts.len() as f32);
+            let ms = pts
+                .iter()
+                .map(|p| (0..3).map(|k| (p[k] - c[k]).powi(2)).sum::<f32>())
+                .sum::<f32>()
+                / pts.len() as f32;
+            ms.sqrt() / extent
+        };
+        let (a, b) = (shape(p), shape(s));
+        assert!((a / b - 1.0).abs() > 0.01, "{name} vs {sibling}: {a} {b}");
+        assert!(!p.hulls.is_empty() && p.mesh.area() > 0.0);
+        // The measure does not tell a scaled copy from its original.
+        let (peg, xl) = (parts::part("peg").unwrap(), parts::part("peg-xl").unwrap());
+        assert!((shape(xl) / shape(peg) - 1.0).abs() < 0.002);
+    }
+}
+
+#[test]
 fn the_camera_sees_the_heap_from_above() {
     let part = parts::part("box").unwrap();
     let cell = Cell::heap(part, &small().cell, &mut Rng::new(2));

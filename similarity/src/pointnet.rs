@@ -282,6 +282,23 @@ impl PointNet {
 
     /// The feature extractor: points (B, N, 3) → (global feature, feature transform).
     pub fn features(&self, points: &Tensor, train: bool) -> Result<(Tensor, Tensor)> {
+        let (x, t64) = self.before_conv5(points, train)?;
+        Ok((self.conv5_pooled(&x, points.dims3()?, train)?, t64))
+    }
+
+    /// The feature extractor with every layer before the paper's conv5 (the last shared
+    /// layer, 128 → 1024) frozen — run in inference mode, passing no gradient — and
+    /// conv5 itself trained when `train`: fine-tuning through it reshapes the embedding
+    /// Engram compares parts by, as the paper's fine-tuning did.
+    pub fn features_from_conv5(&self, points: &Tensor, train: bool) -> Result<(Tensor, Tensor)> {
+        let (x, t64) = self.before_conv5(points, false)?;
+        let global = self.conv5_pooled(&x.detach(), points.dims3()?, train)?;
+        Ok((global, t64.detach()))
+    }
+
+    /// Points (B, N, 3) → per-point features before conv5 (B·N, 128), and the feature
+    /// transform.
+    fn before_conv5(&self, points: &Tensor, train: bool) -> Result<(Tensor, Tensor)> {
         let (b, n, c) = points.dims3()?;
         if c != 3 {
             candle_core::bail!("PointNet takes (batch, points, 3), got {:?}", points.dims());
@@ -294,9 +311,27 @@ impl PointNet {
             .reshape((b, n, 64))?;
         let t64 = self.feature_tnet.forward_t(&x, train)?;
         let x = x.matmul(&t64)?;
-        let x = self.mlp2.forward_flat(&x.reshape((b * n, 64))?, train)?;
-        let global = x.reshape((b, n, GLOBAL_DIM))?.max(1)?;
-        Ok((global, t64))
+        let (first, _) = self.mlp2.layers.split_at(1);
+        let mut x = x.reshape((b * n, 64))?;
+        for l in first {
+            x = l.forward_t(&x, train)?;
+        }
+        Ok((x, t64))
+    }
+
+    /// conv5 on per-point features (B·N, 128), max-pooled over the points of each cloud.
+    fn conv5_pooled(
+        &self,
+        x: &Tensor,
+        (b, n, _): (usize, usize, usize),
+        train: bool,
+    ) -> Result<Tensor> {
+        let (_, last) = self.mlp2.layers.split_at(1);
+        let mut x = x.clone();
+        for l in last {
+            x = l.forward_t(&x, train)?;
+        }
+        x.reshape((b, n, GLOBAL_DIM))?.max(1)
     }
 
     /// The whole network; dropout and batch statistics only when `train`.

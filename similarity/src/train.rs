@@ -150,13 +150,43 @@ fn batch(
     ))
 }
 
-/// Trains `vars` (all of the model, or only the head) on `classes`.
+/// Which layers fine-tuning re-trains; the rest keep their pre-trained weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FineTune {
+    /// The paper's: conv5 (the last shared layer, whose max-pool is the embedding) and
+    /// the head — the embedding that similarity uses moves with the new parts.
+    #[default]
+    Conv5,
+    /// The head alone: the embedding stays the pre-trained one.
+    Head,
+}
+
+impl FineTune {
+    /// Whether the weight at `path` (`head.fc1.lin.weight`, …) is re-trained.
+    fn trains(self, path: &str) -> bool {
+        path.starts_with("head.") || (self == FineTune::Conv5 && path.starts_with(CONV5_PREFIX))
+    }
+}
+
+/// Where conv5's weights live (the second layer of the second shared MLP).
+const CONV5_PREFIX: &str = "feat.mlp2.conv2.";
+
+/// What a training step runs and re-trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Trained {
+    /// Every layer (pre-training).
+    All,
+    /// The layers of a fine-tuning.
+    Tuned(FineTune),
+}
+
+/// Trains `vars` (all of the model, or those of a fine-tuning) on `classes`.
 fn fit(
     model: &PointNet,
     vars: Vec<Var>,
     classes: &[(String, ClassSampler)],
     cfg: &TrainConfig,
-    features_frozen: bool,
+    trained: Trained,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<TrainReport, ModelError> {
     let device = Device::Cpu;
@@ -177,15 +207,20 @@ fn fit(
             break;
         }
         let (x, y) = batch(classes, cfg, &mut rng, &device)?;
-        let out = if features_frozen {
+        let out = match trained {
+            Trained::All => model.forward_t(&x, true)?,
             // Early layers frozen: features in inference mode, gradients stop there.
-            let (global, t64) = model.features(&x, false)?;
-            model.head_forward(&global.detach(), true, t64.detach())?
-        } else {
-            model.forward_t(&x, true)?
+            Trained::Tuned(FineTune::Head) => {
+                let (global, t64) = model.features(&x, false)?;
+                model.head_forward(&global.detach(), true, t64.detach())?
+            }
+            Trained::Tuned(FineTune::Conv5) => {
+                let (global, t64) = model.features_from_conv5(&x, true)?;
+                model.head_forward(&global, true, t64)?
+            }
         };
         let mut l = loss::cross_entropy(&out.logits, &y)?;
-        if !features_frozen {
+        if trained == Trained::All {
             l = (l + (orthogonality_loss(&out.feature_transform)? * cfg.ortho_weight)?)?;
         }
         opt.backward_step(&l)?;
@@ -221,15 +256,24 @@ pub fn pretrain(
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
     let model = PointNet::new(classes.len(), vb)?;
-    let report = fit(&model, varmap.all_vars(), classes, cfg, false, progress)?;
+    let report = fit(
+        &model,
+        varmap.all_vars(),
+        classes,
+        cfg,
+        Trained::All,
+        progress,
+    )?;
     Ok((varmap, model, report))
 }
 
-/// Re-trains only a new head (for `classes`) on top of frozen pre-trained features.
+/// Re-trains a new head (for `classes`) and, with [`FineTune::Conv5`], conv5 on top of
+/// the frozen pre-trained layers before it.
 pub fn finetune(
     weights: &Path,
     classes: &[(String, ClassSampler)],
     cfg: &TrainConfig,
+    layers: FineTune,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(VarMap, PointNet, TrainReport), ModelError> {
     let (varmap, _) = load_varmap(&read(weights)?, &weights.display().to_string())?;
@@ -243,17 +287,24 @@ pub fn finetune(
     }
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
     let model = PointNet::new(classes.len(), vb)?;
-    let head_vars: Vec<Var> = {
+    let tuned: Vec<Var> = {
         let data = varmap
             .data()
             .lock()
             .map_err(|_| candle_core::Error::Msg("poisoned var map".into()))?;
         data.iter()
-            .filter(|(k, _)| k.starts_with("head."))
+            .filter(|(k, _)| layers.trains(k))
             .map(|(_, v)| v.clone())
             .collect()
     };
-    let report = fit(&model, head_vars, classes, cfg, true, progress)?;
+    let report = fit(
+        &model,
+        tuned,
+        classes,
+        cfg,
+        Trained::Tuned(layers),
+        progress,
+    )?;
     Ok((varmap, model, report))
 }
 

@@ -6,7 +6,7 @@ use engram_rng::Rng;
 use engram_similarity::cloud::{self, CloudError};
 use engram_similarity::fused::FastEmbedder;
 use engram_similarity::pointnet::PointNet;
-use engram_similarity::train::{self, ModelError, TrainConfig};
+use engram_similarity::train::{self, FineTune, ModelError, TrainConfig};
 use engram_similarity::{baseline, dataset};
 
 fn random_model(classes: usize) -> (VarMap, PointNet) {
@@ -129,6 +129,65 @@ fn a_tiny_training_run_reduces_the_loss_and_weights_round_trip() {
         drift < 1e-2,
         "f16 storage moved the embedding by {drift} (relative)"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn fine_tuning_through_conv5_moves_the_embedding_and_keeps_the_layers_before_it() {
+    let pick = |names: &[&str]| -> Vec<_> {
+        train::procedural_classes()
+            .into_iter()
+            .filter(|(n, _)| names.contains(&n.as_str()))
+            .collect()
+    };
+    let cfg = TrainConfig {
+        points: 48,
+        batch: 8,
+        steps: 4,
+        seconds_max: 120.0,
+        lr: 3e-3,
+        ..TrainConfig::default()
+    };
+    let (varmap, _, _) =
+        train::pretrain(&pick(&["box", "sphere", "rod"]), &cfg, &mut |_, _| {}).unwrap();
+    let dir = std::env::temp_dir().join(format!("engram-finetune-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let base_file = dir.join("base.safetensors");
+    train::save(&varmap, &base_file).unwrap();
+    let (base_vars, base) = train::load_with_vars(&base_file).unwrap();
+    let c = instance(0, 96, 4);
+    let embed = |m: &PointNet| m.embed(std::slice::from_ref(&c), &Device::Cpu).unwrap();
+    let weights = |v: &VarMap| -> std::collections::BTreeMap<String, Vec<f32>> {
+        v.data()
+            .lock()
+            .unwrap()
+            .iter()
+            .map(|(k, t)| {
+                (
+                    k.clone(),
+                    t.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let before = weights(&base_vars);
+    let new_classes = pick(&["cylinder", "torus"]);
+    for layers in [FineTune::Conv5, FineTune::Head] {
+        let (tuned_vars, tuned, report) =
+            train::finetune(&base_file, &new_classes, &cfg, layers, &mut |_, _| {}).unwrap();
+        assert_eq!((report.steps, tuned.classes()), (4, 2));
+        let after = weights(&tuned_vars);
+        for (k, w) in &before {
+            if k.starts_with("head.") {
+                continue;
+            }
+            let conv5 = k.starts_with("feat.mlp2.conv2.");
+            let moved = after.get(k) != Some(w);
+            assert_eq!(moved, conv5 && layers == FineTune::Conv5, "{layers:?} {k}");
+        }
+        let moved = embed(&tuned) != embed(&base);
+        assert_eq!(moved, layers == FineTune::Conv5, "{layers:?}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

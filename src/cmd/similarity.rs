@@ -31,12 +31,22 @@ fn training_classes() -> Vec<(String, ClassSampler)> {
     classes
 }
 
+/// The layers `engram similarity finetune` re-trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Layers {
+    /// conv5 and the head: the embedding moves (the paper's).
+    Conv5,
+    /// The head alone: the embedding stays the pre-trained one.
+    Head,
+}
+
 /// Subcommands of `engram similarity`.
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Pre-train PointNet on the procedural dataset plus the catalogue parts.
     Train(TrainArgs),
-    /// Re-train the head on the catalogue parts with the early layers frozen.
+    /// Re-train conv5 and a new head on the catalogue parts, the layers before conv5
+    /// frozen (the paper's fine-tuning; `--layers head` keeps the embedding).
     Finetune {
         /// Pre-trained weights.
         #[arg(long, value_name = "FILE.safetensors")]
@@ -54,6 +64,9 @@ pub enum Command {
         /// Seed of the data.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// What is re-trained.
+        #[arg(long, value_enum, default_value_t = Layers::Conv5)]
+        layers: Layers,
     },
     /// Register a part seen as a point cloud (PLY, XYZ, CSV): an event in the log.
     Add {
@@ -135,10 +148,15 @@ pub fn run(data: &Path, command: Command) -> anyhow::Result<ExitCode> {
             minutes,
             steps,
             seed,
+            layers,
         } => {
             let source = crate::model::find(model.as_deref(), data)?;
             let out = out.unwrap_or_else(|| default_out(data));
-            finetune(&source, &out, minutes, steps, seed)?;
+            let layers = match layers {
+                Layers::Conv5 => train::FineTune::Conv5,
+                Layers::Head => train::FineTune::Head,
+            };
+            finetune(&source, &out, minutes, steps, seed, layers)?;
         }
         Command::Add {
             name,
@@ -252,13 +270,15 @@ fn train(args: &TrainArgs, out: &Path, command_line: &str) -> anyhow::Result<()>
     Ok(())
 }
 
-/// `engram similarity finetune`: a new head on the catalogue parts, early layers frozen.
+/// `engram similarity finetune`: conv5 and a new head (or the head alone) on the
+/// catalogue parts, the layers before frozen.
 fn finetune(
     source: &crate::model::ModelSource,
     out: &Path,
     minutes: f64,
     steps: usize,
     seed: u64,
+    layers: train::FineTune,
 ) -> anyhow::Result<()> {
     let classes: Vec<(String, ClassSampler)> = training_classes()
         .into_iter()
@@ -284,7 +304,7 @@ fn finetune(
             &shipped_copy
         }
     };
-    let (varmap, _, report) = train::finetune(model, &classes, &cfg, &mut |step, loss| {
+    let (varmap, _, report) = train::finetune(model, &classes, &cfg, layers, &mut |step, loss| {
         if step % 10 == 0 {
             eprintln!("step {step:5}  loss {loss:.3}");
         }
@@ -294,7 +314,11 @@ fn finetune(
     }
     train::save(&varmap, out)?;
     println!(
-        "fine-tuned the head on {} parts: {} steps, loss {:.3} → {:.3}, train accuracy {:.1} %; wrote {}",
+        "fine-tuned {} on {} parts: {} steps, loss {:.3} → {:.3}, train accuracy {:.1} %; wrote {}",
+        match layers {
+            train::FineTune::Conv5 => "conv5 and the head",
+            train::FineTune::Head => "the head",
+        },
         classes.len(),
         report.steps,
         report.loss_first,
