@@ -12,11 +12,9 @@ use engram_store::Store;
 
 use crate::drive::{drive, load_run};
 use crate::error::LifeError;
-use crate::plan::SourceChoice;
 use crate::plan::{LifeConfig, Step};
 use crate::source::{random_points, transfer_source};
 use crate::system::Actors;
-use engram_similarity_actor::Rank;
 
 /// What a life tells its observer (a progress display) as it goes.
 #[derive(Debug, Clone)]
@@ -168,27 +166,10 @@ pub async fn live(
         let mut k = finished + jobs.len() as u32;
         while jobs.len() < need {
             let count = step.arm.transfer_count;
-            let source = match (count, step.arm.source) {
+            let source = match (count, step.arm.source.rank()) {
                 (0, _) => None,
-                (_, choice @ (SourceChoice::Nearest | SourceChoice::Farthest)) => {
-                    let rank = if choice == SourceChoice::Nearest {
-                        Rank::Nearest
-                    } else {
-                        Rank::Farthest
-                    };
-                    let arm = &step.arm;
-                    transfer_source(
-                        actors,
-                        name,
-                        count,
-                        space,
-                        rank,
-                        arm.prior,
-                        arm.from_arm.as_deref(),
-                    )
-                    .await?
-                }
-                (_, SourceChoice::Random) => Some(random_points(
+                (_, Some(rank)) => transfer_source(actors, name, space, rank, &step.arm).await?,
+                (_, None) => Some(random_points(
                     config.plan.space.dim(),
                     count,
                     config.plan.run_seed(name, k),

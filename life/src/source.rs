@@ -7,6 +7,7 @@ use engram_similarity_actor::{Nearest, Rank};
 use engram_store::{ProceduralEntry, ProceduralMemory, Store, StoreError};
 
 use crate::error::LifeError;
+use crate::plan::{Arm, SourceChoice};
 use crate::system::Actors;
 
 /// The part a new run transfers from.
@@ -121,19 +122,30 @@ pub fn source_trials(
     Ok(points)
 }
 
-/// The most (`Rank::Nearest`) or least (`Rank::Farthest`) similar other part with
-/// finished runs on `space`, and its `count` best parameter sets (one per run); with
-/// `with_prior`, those runs' trials too, weighted by similarity. Only runs of arm
-/// `from_arm` lend, when given. `None` when no part qualifies.
+impl SourceChoice {
+    /// How the similarity actor ranks the source; `None` for random points.
+    pub fn rank(self) -> Option<Rank> {
+        match self {
+            SourceChoice::Nearest => Some(Rank::Nearest),
+            SourceChoice::Farthest => Some(Rank::Farthest),
+            SourceChoice::Random => None,
+        }
+    }
+}
+
+/// For a run of `arm` on `part`: the most (`Rank::Nearest`) or least (`Rank::Farthest`)
+/// similar other part with finished runs on `space`, and its `arm.transfer_count` best
+/// parameter sets (one per run); with `arm.prior`, those runs' trials too, weighted by
+/// similarity. Only runs of `arm.from_arm` lend, when given. `None` when no part
+/// qualifies.
 pub async fn transfer_source(
     actors: &Actors,
     part: &str,
-    count: usize,
     space: SpaceDigest,
     rank: Rank,
-    with_prior: bool,
-    from_arm: Option<&str>,
+    arm: &Arm,
 ) -> Result<Option<Source>, LifeError> {
+    let (count, from_arm) = (arm.transfer_count, arm.from_arm.as_deref());
     let procedural = actors
         .read(|s| s.with_memories(|m| m.procedural().clone()))
         .await?;
@@ -177,7 +189,7 @@ pub async fn transfer_source(
             final_mean: e.final_mean,
         })
         .collect();
-    let prior = if with_prior {
+    let prior = if arm.prior {
         let farthest = found(ask(Rank::Farthest).await)?.map_or(f32::NAN, |(_, d)| d);
         let trials = actors.read(move |s| source_trials(s, &entries)).await?;
         Some(TransferPrior {
