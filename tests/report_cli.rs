@@ -35,6 +35,10 @@ fn report_writes_figures_and_tables_and_names_the_unfinished_run() {
     assert!(md.contains("(peg, 5 trials)"), "{md}");
     let written = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert_eq!(written, md);
+    // Without --out the report goes beside the log, not into the working directory.
+    std::fs::remove_dir_all(&out).unwrap();
+    assert_eq!(ok(dir.path(), &["report"]), md);
+    assert!(out.join("report.md").is_file());
     for f in ["curves_all", "final_boxplot"] {
         for ext in ["png", "svg"] {
             let p = out.join(format!("{f}.{ext}"));

@@ -38,9 +38,9 @@ pub struct Args {
     /// Seed of the experiment.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Where experiment 3 writes its table (markdown).
-    #[arg(long, value_name = "DIR", default_value = "report")]
-    out: PathBuf,
+    /// Where experiment 3 writes its table (markdown; default: DATA/report).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
     /// Runs driven at once (each exactly as it would be alone); default: the cores.
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
@@ -302,6 +302,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         (Budget::PAPER, 15)
     };
     if which == Which::Expert {
+        let out = out.unwrap_or_else(|| data.join("report"));
         return expert(&store, if quick { 3 } else { 12 }, attempts, &out);
     }
     let setup = Setup {

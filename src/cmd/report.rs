@@ -13,9 +13,9 @@ use engram_report::tables;
 /// Arguments of `engram report`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Output directory.
-    #[arg(long, value_name = "DIR", default_value = "report")]
-    out: PathBuf,
+    /// Output directory (default: DATA/report, beside the log it reports on).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
     /// An arm against another on the same seeds, `ARM:AGAINST` (repeatable; default: the
     /// paired experiment's transfers against their controls, [`CONTRASTS`]).
     #[arg(long = "contrast", value_name = "ARM:AGAINST", value_parser = parse_contrast)]
@@ -350,7 +350,8 @@ pub fn markdown(
 /// of a fleet (run ids are per cell) are left to those cells' reports.
 pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     let store = super::open(data)?;
-    let out = args.out.as_path();
+    let out_dir = args.out.clone().unwrap_or_else(|| data.join("report"));
+    let out = out_dir.as_path();
     let events: Vec<Event> = store
         .read_from(0)
         .filter(|r| r.as_ref().map_or(true, |r| r.origin.is_none()))
