@@ -259,7 +259,7 @@ fn comparison_table(comparisons: &[Comparison]) -> String {
     );
     for c in comparisons {
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.2} | {:.2} | {:+.2} | [{:+.2}, {:+.2}] | {:.2} [{:.2}, {:.2}] | {:.4} |\n",
+            "| {} | {} | {} | {} | {} | {:.2} | {:.2} | {:+.2} | [{:+.2}, {:+.2}] | {:.2} [{:.2}, {:.2}] | {} |\n",
             c.arm,
             c.against,
             c.part.as_deref().unwrap_or("**pooled**"),
@@ -273,10 +273,20 @@ fn comparison_table(comparisons: &[Comparison]) -> String {
             c.arm_mean / c.baseline_mean,
             c.ratio_ci95.0,
             c.ratio_ci95.1,
-            c.p_value
+            p_value(c.p_value)
         ));
     }
     md
+}
+
+/// A p-value to four places; below what four places show, `< 0.0001` rather than 0
+/// (the sign-flip test's smallest is 1 / 20 001 past 16 pairs).
+fn p_value(p: f64) -> String {
+    if p < 1e-4 {
+        "< 0.0001".into()
+    } else {
+        format!("{p:.4}")
+    }
 }
 
 /// Arm-against-arm contrasts on the same seeds (`contrasts`, those whose arms the log
@@ -508,6 +518,8 @@ mod tests {
             contrast_section(&runs, &pairs(&[("prior-3", "first-3")])),
             ""
         );
+        assert_eq!(super::p_value(1.0 / 20_001.0), "< 0.0001");
+        assert_eq!(super::p_value(0.0625), "0.0625");
         assert!(super::parse_contrast("transfer-3:farthest-3").is_ok());
         for bad in ["transfer-3", ":x", "a:a", "a:"] {
             assert!(super::parse_contrast(bad).is_err(), "{bad}");
