@@ -41,6 +41,18 @@ fn distance(m: &Method, a: &(Cloud, Vec<f32>), b: &(Cloud, Vec<f32>)) -> f32 {
     }
 }
 
+/// The top-down partial view (with `noise`) of each cloud in a random pose, labels kept.
+fn partial_views(full: &Labelled, noise: f32, rng: &mut Rng) -> Vec<(usize, Cloud)> {
+    full.iter()
+        .map(|(l, c)| {
+            (
+                *l,
+                dataset::top_view(&dataset::random_pose(c, rng), 32, noise, rng),
+            )
+        })
+        .collect()
+}
+
 /// Per query, whether its nearest known cloud has its label; and ms per query.
 fn hits(m: &Method, known: &[(usize, Cloud)], queries: &[(usize, Cloud)]) -> (Vec<bool>, f64) {
     let prep = |c: &Cloud| {
@@ -124,15 +136,7 @@ fn main() {
             )
         })
         .collect();
-    let proc_partial: Vec<(usize, Cloud)> = proc_full
-        .iter()
-        .map(|(l, c)| {
-            (
-                *l,
-                dataset::top_view(&dataset::random_pose(c, &mut rng), 32, 0.01, &mut rng),
-            )
-        })
-        .collect();
+    let proc_partial = partial_views(&proc_full, 0.01, &mut rng);
     let parts = engram_sim::parts::catalogue();
     let part_cloud = |p: &engram_sim::parts::Part, seed: u64| {
         p.mesh.sample_surface(4096, &mut Rng::derive(seed, 1))
@@ -148,15 +152,7 @@ fn main() {
         .flat_map(|(i, _)| (0..3).map(move |s| (i, s)))
         .map(|(i, s)| (i, part_cloud(&parts[i], 10 + s)))
         .collect();
-    let parts_partial: Vec<(usize, Cloud)> = parts_full
-        .iter()
-        .map(|(i, c)| {
-            (
-                *i,
-                dataset::top_view(&dataset::random_pose(c, &mut rng), 32, 0.0005, &mut rng),
-            )
-        })
-        .collect();
+    let parts_partial = partial_views(&parts_full, 0.0005, &mut rng);
     let held = engram_sim::parts::held_out();
     let everyone: Vec<&engram_sim::parts::Part> = parts.iter().chain(held).collect();
     let all_known: Vec<(usize, Cloud)> = everyone
@@ -168,15 +164,7 @@ fn main() {
         .flat_map(|i| (0..3).map(move |s| (parts.len() + i, s)))
         .map(|(i, s)| (i, part_cloud(everyone[i], 10 + s)))
         .collect();
-    let held_partial: Vec<(usize, Cloud)> = held_full
-        .iter()
-        .map(|(i, c)| {
-            (
-                *i,
-                dataset::top_view(&dataset::random_pose(c, &mut rng), 32, 0.0005, &mut rng),
-            )
-        })
-        .collect();
+    let held_partial = partial_views(&held_full, 0.0005, &mut rng);
     println!("top-1 retrieval accuracy (%) and time per query (ms, against all known)");
     println!("| method | procedural full | procedural partial | sim parts full | sim parts partial | held-out parts full | held-out parts partial | ms/query (parts) |");
     println!("|---|---|---|---|---|---|---|---|");
@@ -239,6 +227,16 @@ fn siblings(
         )
     };
     let known: Vec<_> = parts.iter().map(canonical).collect();
+    // Each method's description of every known part, computed once.
+    let described: Vec<Vec<(Cloud, Vec<f32>)>> = methods
+        .iter()
+        .map(|m| {
+            known
+                .iter()
+                .map(|(_, c)| (c.clone(), (m.describe)(c)))
+                .collect()
+        })
+        .collect();
     println!("\nnearest catalogue part of each held-out part (its sibling in brackets)");
     let mut names: Vec<String> = methods.iter().map(|m| m.name.to_string()).collect();
     names.insert(1, format!("{} + size", methods[0].name));
@@ -252,9 +250,10 @@ fn siblings(
             let qd = (q.clone(), (m.describe)(&q));
             let scored: Vec<(f32, &str, f32)> = known
                 .iter()
+                .zip(&described[mi])
                 .zip(parts)
-                .map(|((s, c), part)| {
-                    let shape = distance(m, &qd, &(c.clone(), (m.describe)(c)));
+                .map(|(((s, _), k), part)| {
+                    let shape = distance(m, &qd, k);
                     let sized = engram_similarity::compare::with_size(shape, size, *s);
                     (shape, part.name.as_str(), sized)
                 })

@@ -257,7 +257,6 @@ pub fn select(steps: Vec<Step>, arms: &[String]) -> anyhow::Result<Vec<Step>> {
         return Ok(steps);
     }
     let mut known: Vec<&str> = steps.iter().map(|s| s.arm.name.as_str()).collect();
-    known.dedup();
     let mut seen = std::collections::BTreeSet::new();
     known.retain(|n| seen.insert(*n));
     if let Some(bad) = arms.iter().find(|a| !known.contains(&a.as_str())) {
