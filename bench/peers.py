@@ -15,8 +15,10 @@ Gaussian noise of sd = NOISE × (the function's range over the box) on every obs
 except `success9`, a binomial success rate over 15 trials like a grasp score, whose noise
 is its own; the regret is the TRUE value at the method's recommendation minus the true
 minimum. Recommendation: the evaluated point with the best posterior mean under the
-method's final model, where it has one (Engram, BoTorch, scikit-optimize, bayes_opt);
-Optuna and random search recommend their best observation. Time: CPU seconds per proposal
+method's final model, where it has one (BoTorch, botorch-rust, HEBO, scikit-optimize,
+bayes_opt, and Engram's `engram:rec=evaluated`, `engram-eqi`, `engram-paper`); Optuna and
+random search recommend their best observation; Engram's default searches its final
+model's mean + 1 sd over the whole box from that point (its own rule, `rec=box1`). Time: CPU seconds per proposal
 (process time of the method's own process, model fit and acquisition included: the
 peers' median over their proposals, Engram's whole process over its 50 proposals), one
 thread per method (torch and the BLAS libraries are limited to one).
@@ -38,23 +40,30 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VENV = os.path.join(ROOT, "target", "bench-venv")
 OUT = os.path.join(ROOT, "target", "bench-peers")
 PINS = ["bayesian-optimization==3.4.0", "scikit-optimize==0.10.2", "optuna==5.1.0", "botorch==0.18.1",
-        "greenlet==3.5.6"]
+        "greenlet==3.5.6", "botorch-rust==0.3.0", "scipy"]
+# HEBO pins numpy < 1.25, which the others cannot share: it gets a venv of its own and is
+# driven through the same line protocol as Engram (`peers.py --worker hebo DIM SEED`).
+VENV_HEBO = os.path.join(ROOT, "target", "bench-venv-hebo")
+# numpy 1.24 with wheels of scikit-learn, pandas and scipy that still build against it
+# (without them pip compiles an old scikit-learn from source, which fails on Python 3.11).
+PINS_HEBO = ["HEBO==0.3.6", "numpy==1.24.4", "scikit-learn==1.3.2", "pandas==2.0.3", "scipy==1.11.4"]
 N_INIT, N_INFILL = 18, 50
 # Which build of Engram a row came from (the commit, "+dirty" with local changes).
 ENGINE = (subprocess.run(["git", "-C", ROOT, "describe", "--always", "--dirty=+dirty"], capture_output=True,
                          text=True).stdout.strip() or "unknown")
-PINS_BY_NAME = {"bayes_opt": PINS[0], "skopt": PINS[1], "optuna": PINS[2], "botorch": PINS[3]}
-METHODS = ["engram", "engram-paper", "botorch", "bayes_opt", "skopt", "optuna", "random"]
+PINS_BY_NAME = {"bayes_opt": PINS[0], "skopt": PINS[1], "optuna": PINS[2], "botorch": PINS[3],
+                "botorch_rs": PINS[5], "hebo": PINS_HEBO[0]}
+METHODS = ["engram", "engram:rec=evaluated", "engram-eqi", "engram-paper", "botorch", "botorch_rs", "hebo", "bayes_opt", "skopt", "optuna", "random"]
 
 
-def ensure_venv():
-    python = os.path.join(VENV, "bin", "python")
-    stamp = os.path.join(VENV, "pins.txt")
+def ensure_venv(venv=VENV, pins=PINS):
+    python = os.path.join(venv, "bin", "python")
+    stamp = os.path.join(venv, "pins.txt")
     if not os.path.exists(python):
-        subprocess.run([sys.executable, "-m", "venv", VENV], check=True)
-    if not os.path.exists(stamp) or open(stamp).read() != "\n".join(PINS):
-        subprocess.run([python, "-m", "pip", "install", "-q", *PINS], check=True)
-        open(stamp, "w").write("\n".join(PINS))
+        subprocess.run([sys.executable, "-m", "venv", venv], check=True)
+    if not os.path.exists(stamp) or open(stamp).read() != "\n".join(pins):
+        subprocess.run([python, "-m", "pip", "install", "-q", "--prefer-binary", *pins], check=True)
+        open(stamp, "w").write("\n".join(pins))
     return python
 
 
@@ -219,20 +228,35 @@ ENGRAM_EXE = os.path.join(ROOT, "target", "release", "examples", "ask_tell")
 
 def run_engram(problem, seed, variant):
     exe = os.environ.get("ENGRAM_ASK_TELL", ENGRAM_EXE)
-    p = subprocess.Popen([exe, str(problem.dim), str(seed), variant], stdin=subprocess.PIPE,
-                         stdout=subprocess.PIPE, text=True, bufsize=1)
+    return run_line_protocol([exe, str(problem.dim), str(seed), variant], problem)
+
+
+def run_hebo(problem, seed):
+    python = os.path.join(VENV_HEBO, "bin", "python")
+    return run_line_protocol([python, os.path.abspath(__file__), "--worker", "hebo", str(problem.dim), str(seed)],
+                             problem)
+
+
+def run_line_protocol(command, problem):
+    """Drives a method in its own process: it prints `x v1 … vd`, gets the observed value
+    back, and ends with `rec v1 … vd`, its recommendation."""
+    p = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1)
     while True:
         line = p.stdout.readline().split()
         if not line:
-            raise RuntimeError(f"engram exited early: {p.wait()}")
+            raise RuntimeError(f"{os.path.basename(command[0])} exited early: {p.wait()}")
         x = [float(v) for v in line[1:]]
         if line[0] == "rec":
+            # A method may report its own CPU per proposal (HEBO: without Python's start-up).
+            told = p.stdout.readline().split()
             p.stdout.close()
             p.stdin.close()
-            # CPU time of the whole process (design, 50 proposals, the final model), per
-            # proposal: comparable with the peers' process time.
+            # Otherwise the CPU time of the whole process (design, 50 proposals, the final
+            # model), per proposal: comparable with the peers' process time.
             _, status, usage = os.wait4(p.pid, 0)
             p.returncode = os.waitstatus_to_exitcode(status)
+            if told[:1] == ["cpu"]:
+                return x, float(told[1])
             return x, (usage.ru_utime + usage.ru_stime) / N_INFILL
         p.stdin.write(f"{problem.observe(x)!r}\n")
         p.stdin.flush()
@@ -314,7 +338,6 @@ def run_optuna(problem, seed):
 
 
 def run_botorch(problem, seed):
-    import torch
     from botorch.acquisition.logei import qLogNoisyExpectedImprovement
     from botorch.fit import fit_gpytorch_mll
     from botorch.models import SingleTaskGP
@@ -322,6 +345,26 @@ def run_botorch(problem, seed):
     from botorch.optim import optimize_acqf
     from botorch.utils.sampling import draw_sobol_samples
     from gpytorch.mlls import ExactMarginalLogLikelihood
+    return botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
+                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood)
+
+
+def run_botorch_rs(problem, seed):
+    """botorch-rust: BoTorch's API in Rust (`botorch_rs`), the same loop as `run_botorch`."""
+    from botorch_rs.acquisition import qLogNoisyExpectedImprovement
+    from botorch_rs.fit import fit_gpytorch_mll
+    from botorch_rs.mlls import ExactMarginalLogLikelihood
+    from botorch_rs.models import SingleTaskGP
+    from botorch_rs.models.transforms import Standardize
+    from botorch_rs.optim import optimize_acqf
+    from botorch_rs.utils.sampling import draw_sobol_samples
+    return botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
+                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood)
+
+
+def botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
+                 optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood):
+    import torch
     torch.manual_seed(seed)
     dtype = torch.double
     bounds = torch.stack([torch.zeros(problem.dim, dtype=dtype), torch.ones(problem.dim, dtype=dtype)])
@@ -349,6 +392,47 @@ def run_botorch(problem, seed):
     return X[int(torch.argmax(mean))].tolist(), statistics.median(cpu)
 
 
+def hebo_worker(dim, seed):
+    """HEBO as a line-protocol process (run in HEBO's venv): its defaults (GP with input
+    and output warping, the MACE acquisition), `rand_sample` = the 18 initial points; the
+    recommendation is the evaluated point with the best mean of the model HEBO's `suggest`
+    would fit (the same data transforms), and the last line reports its CPU per proposal."""
+    import numpy as np
+    import torch
+    from hebo.design_space.design_space import DesignSpace
+    from hebo.models.model_factory import get_model
+    from hebo.optimizers.hebo import HEBO
+    from sklearn.preprocessing import power_transform
+    torch.set_num_threads(1)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    space = DesignSpace().parse([{"name": f"x{k}", "type": "num", "lb": 0.0, "ub": 1.0} for k in range(dim)])
+    opt = HEBO(space, rand_sample=N_INIT, scramble_seed=seed)
+    cpu = []
+    for i in range(N_INIT + N_INFILL):
+        t = time.process_time()
+        rec = opt.suggest(n_suggestions=1)
+        if i >= N_INIT:
+            cpu.append(time.process_time() - t)
+        x = [min(1.0, max(0.0, float(rec[f"x{k}"].iloc[0]))) for k in range(dim)]
+        print("x " + " ".join(repr(v) for v in x), flush=True)
+        y = float(sys.stdin.readline())
+        t = time.process_time()
+        opt.observe(rec, np.array([[y]]))
+        if i >= N_INIT:
+            cpu[-1] += time.process_time() - t
+    X, Xe = opt.space.transform(opt.X)
+    y = opt.y / opt.y.std() if opt.y.std() > 0 else opt.y
+    y = torch.FloatTensor(power_transform(y, method="yeo-johnson" if opt.y.min() <= 0 else "box-cox"))
+    model = get_model(opt.model_name, opt.space.num_numeric, opt.space.num_categorical, 1, **opt.model_config)
+    model.fit(X, Xe, y)
+    with torch.no_grad():
+        mean, _ = model.predict(X, Xe)
+    best = opt.X.iloc[int(torch.argmin(mean[:, 0]))]
+    print("rec " + " ".join(repr(float(best[f"x{k}"])) for k in range(dim)), flush=True)
+    print(f"cpu {statistics.median(cpu)!r}", flush=True)
+
+
 def one(job):
     """One run; a method that fails is recorded as such, and the benchmark goes on."""
     try:
@@ -374,6 +458,8 @@ def run_one(job):
         x, cpu = run_engram(problem, seed, "default")
     elif method == "engram-paper":
         x, cpu = run_engram(problem, seed, "paper")
+    elif method == "engram-eqi":  # the paper's criterion on Engram's engine (its default before)
+        x, cpu = run_engram(problem, seed, "eqi")
     elif method.startswith("engram:"):  # an ablation: engram:KNOB;KNOB (see ask_tell.rs)
         x, cpu = run_engram(problem, seed, method.split(":", 1)[1].replace(";", ","))
     else:
@@ -462,6 +548,9 @@ def table(rows, noise, methods, functions):
 
 
 def main():
+    if sys.argv[1:2] == ["--worker"]:  # a method in its own venv, driven by run_line_protocol
+        _, _, method, dim, seed = sys.argv
+        return {"hebo": hebo_worker}[method](int(dim), int(seed))
     for var in ["OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"]:
         os.environ.setdefault(var, "1")  # one thread per method, like Engram
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -497,6 +586,8 @@ def main():
         if any(f.startswith("cell:") for f in args.functions.split(",")):
             subprocess.run(["cargo", "build", "-q", "--release", "--bin", "engram"], cwd=ROOT, check=True)
         python = ensure_venv()
+        if "hebo" in methods:
+            ensure_venv(VENV_HEBO, PINS_HEBO)
         if os.path.realpath(sys.prefix) != os.path.realpath(VENV):
             os.execv(python, [python, *sys.argv])
         done = {(r["function"], r["noise"], r["method"], r["seed"]) for r in rows}

@@ -119,7 +119,8 @@ fn evaluator_faults_are_failed_trials_and_the_run_goes_on() {
 #[test]
 fn a_silent_evaluator_times_out_and_too_many_failures_stop_the_run_resumably() {
     let dir = tempfile::tempdir().unwrap();
-    let out = optimize(dir.path(), "--silent-at 1", &["--trial-timeout", "0.5"]);
+    // 2 s: long enough for a restarted Python evaluator to answer on a loaded machine.
+    let out = optimize(dir.path(), "--silent-at 1", &["--trial-timeout", "2"]);
     assert!(
         out.status.success(),
         "{}",

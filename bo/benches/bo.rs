@@ -36,11 +36,12 @@ fn run_at(n: u32, seed: u64, paper: bool) -> Optimizer {
             final_evals: 0,
         })
         .seed(seed);
-    let builder = if paper {
-        builder.infill(InfillKind::EqiPaperCompat)
+    // Engram's engine as `engram optimize` runs it by default, or the paper's.
+    let builder = builder.infill(if paper {
+        InfillKind::EqiPaperCompat
     } else {
-        builder
-    };
+        InfillKind::ConfidenceBound
+    });
     let config = builder.build().expect("a valid bench configuration");
     let mut opt = Optimizer::new(config);
     let mut rng = Rng::new(seed + 100);

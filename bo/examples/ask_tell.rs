@@ -3,8 +3,12 @@
 //!
 //! `cargo run --release -p engram-bo --example ask_tell -- DIM SEED [KNOB…]`
 //!
-//! Without knobs: Engram's defaults. Knobs, applied in order, for the ablations:
-//! `paper` (the paper's engine, `--paper-compat`), `ei`, `cb` (criteria), `prior=flat|dim`
+//! Without knobs: Engram's defaults (a confidence bound with κ = 3, the recommendation
+//! over the whole box). Knobs, applied in order, for the ablations:
+//! `paper` (the paper's engine, `--paper-compat`), `eqi`, `ei`, `nei`, `cb` (criteria),
+//! `kappa=K`, `rec=evaluated|box|boxW` (the recommendation: evaluated points, or the box
+//! minimiser of mean + W sd), `warp=yj|none` (output warping), `variance=unit`
+//! (signal variance fixed instead of profiled), `prior=flat|dim`
 //! (ML or MAP fit), `screen=N` (random candidates screened for the criterion's maximiser's
 //! starts), `restarts=N`, `evals=N` (CMA-ES), `theta_max=V`, `kernel=m52|se`, `beta=B`,
 //! `refit=every`, `growth=G`, `refine=N`, `local_max=N` (model schedule). With `paper`,
@@ -20,9 +24,10 @@
 use std::io::{BufRead, Write};
 
 use engram_bo::cmaes::CmaesSettings;
-use engram_bo::gp::{GpSettings, HyperPrior};
+use engram_bo::gp::{GpSettings, HyperPrior, Variance};
 use engram_bo::schedule::ModelSchedule;
-use engram_bo::{BoConfig, Evaluation, Optimizer};
+use engram_bo::warp::OutputWarp;
+use engram_bo::{BoConfig, Evaluation, Optimizer, Recommend};
 use engram_events::{Direction, InfillKind, KernelKind, Phase};
 
 fn line(tag: &str, x: &[f64]) -> String {
@@ -35,9 +40,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let usage = "usage: ask_tell DIM SEED [KNOB…]";
     let dim: usize = args.get(1).ok_or(usage)?.parse()?;
     let seed: u64 = args.get(2).ok_or(usage)?.parse()?;
+    // Engram's engine, as `engram optimize` runs it by default (the library's builder
+    // defaults to the paper's EQI).
     let mut builder = BoConfig::builder(dim)
         .seed(seed)
-        .direction(Direction::Minimize);
+        .direction(Direction::Minimize)
+        .infill(InfillKind::ConfidenceBound);
     let mut gp = GpSettings::default();
     let mut cmaes = CmaesSettings::default();
     let mut schedule = ModelSchedule::default();
@@ -47,9 +55,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "" | "default" => {}
             "paper" => builder = builder.infill(InfillKind::EqiPaperCompat),
             "ei" => builder = builder.infill(InfillKind::Ei),
+            "eqi" => builder = builder.infill(InfillKind::Eqi),
+            "nei" => builder = builder.infill(InfillKind::NoisyEi),
+            "rec" if value == "evaluated" => builder = builder.recommend(Recommend::Evaluated),
+            "rec" => {
+                let sd_weight = value.strip_prefix("box").ok_or(usage)?;
+                let sd_weight = if sd_weight.is_empty() {
+                    0.0
+                } else {
+                    sd_weight.parse()?
+                };
+                builder = builder.recommend(Recommend::Box { sd_weight });
+            }
             "cb" => builder = builder.infill(InfillKind::ConfidenceBound),
             "prior" if value == "flat" => gp.prior = HyperPrior::Flat,
             "prior" if value == "dim" => gp.prior = HyperPrior::DimensionScaled,
+            "variance" if value == "unit" => gp.variance = Variance::UnitSignal,
+            "kernel" if value == "select" => gp.select_kernel = true,
             "screen" => cmaes.screen = value.parse()?,
             "restarts" => cmaes.restarts = value.parse()?,
             "evals" => cmaes.evals_max = value.parse()?,
@@ -62,10 +84,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "kernel" if value == "m52" => builder = builder.kernel(KernelKind::Matern52),
             "kernel" if value == "se" => builder = builder.kernel(KernelKind::SquaredExponential),
             "beta" => builder = builder.beta(value.parse()?),
+            "kappa" => builder = builder.kappa(value.parse()?),
             "refit" if value == "every" => schedule = ModelSchedule::every_proposal(),
             "growth" => schedule.anchor_growth = Some(value.parse()?),
             "refine" => schedule.refine_iters = value.parse()?,
             "local_max" => schedule.local_max = Some(value.parse()?),
+            "warp" if value == "yj" => builder = builder.warp(OutputWarp::YeoJohnson),
+            "warp" if value == "none" => builder = builder.warp(OutputWarp::None),
             _ => return Err(format!("unknown knob {knob:?}; {usage}").into()),
         }
     }

@@ -1,7 +1,7 @@
 //! Infill criteria, all in minimisation form (the optimiser negates scores to be
 //! maximised) and all returned as "larger is better" values for the maximiser.
 
-use super::gp::{Gp, Prediction};
+use super::gp::{Gp, Prediction, Reference};
 use super::normal;
 
 /// Which criterion, with its parameters.
@@ -16,6 +16,12 @@ pub enum Criterion {
     },
     /// Expected Improvement over the best posterior mean at the evaluated points.
     Ei,
+    /// Noisy Expected Improvement over the incumbent (the evaluated point of best
+    /// posterior mean), its uncertainty and its correlation with the candidate included:
+    /// E[max(f(x*) − f(x), 0)] under the joint posterior — the one-incumbent form of
+    /// Letham et al.'s noisy EI (BoTorch's qLogNEI averages over all incumbents). At
+    /// the incumbent itself it is zero, so it never re-evaluates a point for the noise.
+    NoisyEi,
     /// Lower confidence bound m − κ s (returned negated).
     ConfidenceBound {
         /// Exploration weight κ.
@@ -33,6 +39,8 @@ pub struct Acquisition<'a> {
     threshold: f64,
     quantile: f64,
     tau: f64,
+    /// The incumbent, for [`Criterion::NoisyEi`].
+    incumbent: Option<Reference>,
 }
 
 /// EQI's m_Q and s_Q for a prediction, with noise sd `tau`, in either variant.
@@ -63,6 +71,14 @@ impl<'a> Acquisition<'a> {
     pub fn new(gp: &'a Gp, criterion: Criterion, design: &[Vec<f64>]) -> Acquisition<'a> {
         let tau = gp.noise_sd();
         let at_design = gp.predict_many(design);
+        let incumbent = match criterion {
+            Criterion::NoisyEi => at_design
+                .iter()
+                .zip(design)
+                .min_by(|a, b| a.0.mean.total_cmp(&b.0.mean))
+                .map(|(_, x)| gp.reference(x)),
+            _ => None,
+        };
         let (threshold, quantile) = match criterion {
             Criterion::Eqi { beta, paper_compat } => {
                 let z = normal::quantile(beta);
@@ -79,7 +95,7 @@ impl<'a> Acquisition<'a> {
                     .fold(f64::INFINITY, f64::min);
                 (q_min, z)
             }
-            Criterion::Ei => (
+            Criterion::Ei | Criterion::NoisyEi => (
                 at_design
                     .iter()
                     .map(|p| p.mean)
@@ -94,6 +110,7 @@ impl<'a> Acquisition<'a> {
             threshold,
             quantile,
             tau,
+            incumbent,
         }
     }
 
@@ -105,6 +122,11 @@ impl<'a> Acquisition<'a> {
                 eqi_value(self.threshold, m_q, s_q)
             }
             Criterion::Ei => eqi_value(self.threshold, p.mean, p.sd),
+            // Without the covariance (a prediction alone), as if independent.
+            Criterion::NoisyEi => {
+                let r = self.incumbent.as_ref().map_or(p, |r| r.prediction);
+                eqi_value(r.mean, p.mean, (p.sd * p.sd + r.sd * r.sd).sqrt())
+            }
             Criterion::ConfidenceBound { kappa } => -(p.mean - kappa * p.sd),
         }
     }
@@ -118,24 +140,45 @@ impl<'a> Acquisition<'a> {
                 (self.threshold - m_q, s_q)
             }
             Criterion::Ei => (self.threshold - p.mean, p.sd),
+            Criterion::NoisyEi => {
+                let r = self.incumbent.as_ref().map_or(p, |r| r.prediction);
+                (r.mean - p.mean, (p.sd * p.sd + r.sd * r.sd).sqrt())
+            }
             Criterion::ConfidenceBound { .. } => return self.value(p),
         };
-        if s <= 1e-300 {
-            return if gap > 0.0 {
-                gap.ln()
-            } else {
-                f64::NEG_INFINITY
-            };
-        }
-        s.ln() + normal::log_ei_kernel(gap / s)
+        log_improvement(gap, s)
     }
 
     /// Rank values of many points at once.
     pub fn rank_many(&self, xs: &[Vec<f64>]) -> Vec<f64> {
+        if let (Criterion::NoisyEi, Some(r)) = (self.criterion, &self.incumbent) {
+            let (m, s2) = (r.prediction.mean, r.prediction.sd * r.prediction.sd);
+            return self
+                .gp
+                .predict_against(xs, r)
+                .into_iter()
+                .map(|(p, cov)| {
+                    let var = p.sd * p.sd + s2 - 2.0 * cov;
+                    log_improvement(m - p.mean, var.max(0.0).sqrt())
+                })
+                .collect();
+        }
         self.gp
             .predict_many(xs)
             .into_iter()
             .map(|p| self.rank_value(p))
             .collect()
     }
+}
+
+/// ln of the improvement criterion (gap)Φ(gap/s) + sφ(gap/s), resolved where it underflows.
+fn log_improvement(gap: f64, s: f64) -> f64 {
+    if s <= 1e-300 {
+        return if gap > 0.0 {
+            gap.ln()
+        } else {
+            f64::NEG_INFINITY
+        };
+    }
+    s.ln() + normal::log_ei_kernel(gap / s)
 }

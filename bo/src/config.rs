@@ -6,6 +6,7 @@ use super::cmaes::CmaesSettings;
 use super::gp::{GpSettings, HyperPrior};
 use super::prior::SourcePrior;
 use super::schedule::ModelSchedule;
+use super::warp::OutputWarp;
 use std::sync::Arc;
 
 /// How `ask` chooses the points of a batch while earlier ones are still pending.
@@ -61,6 +62,9 @@ pub enum ConfigError {
     /// value that is not finite; or a similarity weight outside [0, 1].
     #[error("transfer prior: {0}")]
     BadPrior(String),
+    /// A box recommendation's sd weight negative or not finite.
+    #[error("the recommendation's sd weight must be finite and ≥ 0, got {0}")]
+    Recommend(f64),
     /// Parallel proposals = 0.
     #[error("parallel proposals must be at least 1")]
     Parallel,
@@ -87,6 +91,21 @@ pub struct BoConfig {
     pub(crate) gp: GpSettings,
     pub(crate) cmaes: CmaesSettings,
     pub(crate) schedule: ModelSchedule,
+    pub(crate) warp: OutputWarp,
+    pub(crate) recommend: Option<Recommend>,
+}
+
+/// Where the recommendation (the point the final phase re-evaluates) is looked for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Recommend {
+    /// The evaluated point of best posterior mean (mlrMBO's `best.predicted`, the paper).
+    Evaluated,
+    /// The minimiser over the whole box of mean + `sd_weight` × sd (minimisation form),
+    /// searched from the best evaluated point; that point if nothing better is found.
+    Box {
+        /// Weight of the posterior sd: 0 for the mean alone, > 0 to avoid uncertain places.
+        sd_weight: f64,
+    },
 }
 
 /// Builder of a [`BoConfig`]; defaults are the paper's settings.
@@ -111,7 +130,7 @@ impl BoConfig {
                 seed: 0,
                 infill: InfillKind::Eqi,
                 beta: 0.7,
-                kappa: 2.0,
+                kappa: 3.0,
                 direction: Direction::Maximize,
                 parallel: 1,
                 batch: BatchStrategy::KrigingBeliever,
@@ -121,8 +140,21 @@ impl BoConfig {
                 gp: GpSettings::default(),
                 cmaes: CmaesSettings::default(),
                 schedule: ModelSchedule::default(),
+                warp: OutputWarp::None,
+                recommend: None,
             },
         }
+    }
+
+    /// Where the recommendation is looked for: as set, or by default over the whole box
+    /// (mean + 1 sd) for the confidence bound — Engram's engine, whose exploration leaves
+    /// the evaluated points sparse near the optimum — and among the evaluated points
+    /// (the paper's `best.predicted`) for the other criteria.
+    pub fn recommend(&self) -> Recommend {
+        self.recommend.unwrap_or(match self.infill {
+            InfillKind::ConfidenceBound => Recommend::Box { sd_weight: 1.0 },
+            _ => Recommend::Evaluated,
+        })
     }
 
     /// The configuration a `RunStarted` event records (engine settings at defaults).
@@ -233,7 +265,8 @@ impl BoConfigBuilder {
         self.config.beta = beta;
         self
     }
-    /// Confidence-bound exploration weight κ ≥ 0 (default 2).
+    /// Confidence-bound exploration weight κ ≥ 0 (default 3: better than 1 and 2 and
+    /// level with 4 on the paired benchmark, README "Optimiser").
     pub fn kappa(mut self, kappa: f64) -> Self {
         self.config.kappa = kappa;
         self
@@ -291,6 +324,17 @@ impl BoConfigBuilder {
         self.config.schedule = schedule;
         self
     }
+    /// The transform of the observed values before a model without a transfer prior is
+    /// fitted (see [`crate::warp`]).
+    pub fn warp(mut self, warp: OutputWarp) -> Self {
+        self.config.warp = warp;
+        self
+    }
+    /// Where the recommendation is looked for (default: [`BoConfig::recommend`]).
+    pub fn recommend(mut self, recommend: Recommend) -> Self {
+        self.config.recommend = Some(recommend);
+        self
+    }
 
     /// Validates and returns the configuration.
     pub fn build(self) -> Result<BoConfig, ConfigError> {
@@ -300,6 +344,11 @@ impl BoConfigBuilder {
         }
         if !(c.beta > 0.0 && c.beta < 1.0) {
             return Err(ConfigError::Beta(c.beta));
+        }
+        if let Some(Recommend::Box { sd_weight }) = c.recommend {
+            if !(sd_weight.is_finite() && sd_weight >= 0.0) {
+                return Err(ConfigError::Recommend(sd_weight));
+            }
         }
         if !(c.kappa.is_finite() && c.kappa >= 0.0) {
             return Err(ConfigError::Kappa(c.kappa));

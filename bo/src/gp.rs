@@ -67,6 +67,22 @@ pub struct GpSettings {
     /// Prior on the hyper-parameters: flat is maximum likelihood (DiceKriging, the
     /// paper), the others make the fit a maximum a posteriori.
     pub prior: HyperPrior,
+    /// Whether the process variance is estimated (profiled out, DiceKriging) or fixed.
+    pub variance: Variance,
+    /// Fit every kernel (Matérn 3/2, 5/2, squared exponential) and keep the one of
+    /// highest posterior, instead of `kernel` alone.
+    pub select_kernel: bool,
+}
+
+/// How the total variance v = σ² + τ² of the standardised observations is set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variance {
+    /// By maximum likelihood given (θ, α), in closed form (DiceKriging, the paper).
+    Profiled,
+    /// The signal variance σ² = αv is 1, that of the standardised data (BoTorch's
+    /// `SingleTaskGP`, which has no output scale): only the noise τ² = (1 − α)/α is
+    /// free. A model cannot explain the data by a variance larger than theirs.
+    UnitSignal,
 }
 
 /// A prior over (θ, α) that turns the likelihood maximisation into a MAP fit.
@@ -139,6 +155,8 @@ impl Default for GpSettings {
             starts: 2,
             iters_max: 60,
             prior: HyperPrior::DimensionScaled,
+            variance: Variance::Profiled,
+            select_kernel: false,
         }
     }
 }
@@ -159,6 +177,18 @@ pub struct Prediction {
     pub mean: f64,
     /// Posterior sd of the latent function (observation noise not included).
     pub sd: f64,
+}
+
+/// A point of a model's input space prepared for posterior covariances with others.
+#[derive(Debug, Clone)]
+pub struct Reference {
+    x: Vec<f64>,
+    /// The model's prediction at the point.
+    pub prediction: Prediction,
+    /// L⁻¹ (α r(x)): the point's solved correlations.
+    b: Vec<f64>,
+    /// 1 − b·L⁻¹1: its share of the trend's uncertainty.
+    trend: f64,
 }
 
 /// A fitted Gaussian process.
@@ -218,9 +248,17 @@ struct Factored {
     w: Vec<f64>,
     one_minv_one: f64,
     log_likelihood: f64,
+    /// z'M⁻¹z, z the residuals from the trend.
+    zw: f64,
 }
 
-fn factor(pairs: &Pairs, y: &[f64], kernel: KernelKind, hyper: &Hyper) -> Option<Factored> {
+fn factor(
+    pairs: &Pairs,
+    y: &[f64],
+    kernel: KernelKind,
+    variance: Variance,
+    hyper: &Hyper,
+) -> Option<Factored> {
     let n = pairs.n;
     let r: Vec<f64> = (0..n * (n - 1) / 2)
         .map(|p| correlation(kernel, pairs.pair(p), &hyper.theta))
@@ -254,15 +292,24 @@ fn factor(pairs: &Pairs, y: &[f64], kernel: KernelKind, hyper: &Hyper) -> Option
     let mut w = z.clone();
     dense::forward_solve(&l, n, &mut w);
     dense::backward_solve(&l, n, &mut w);
-    // Constant data (all residuals zero) would give v = 0: floor it, so a flat model
-    // exists instead of no model at all.
-    let v = (dense::dot(&z, &w) / n as f64).max(1e-12);
+    let zw = dense::dot(&z, &w);
+    let v = match variance {
+        // Constant data (all residuals zero) would give v = 0: floor it, so a flat model
+        // exists instead of no model at all.
+        Variance::Profiled => (zw / n as f64).max(1e-12),
+        Variance::UnitSignal => 1.0 / hyper.alpha,
+    };
     if !v.is_finite() {
         return None;
     }
     let log_det: f64 = 2.0 * (0..n).map(|i| l[i * n + i].ln()).sum::<f64>();
+    // z'M⁻¹z / v: n exactly when v is profiled.
+    let fit = match variance {
+        Variance::Profiled => n as f64,
+        Variance::UnitSignal => zw / v,
+    };
     let log_likelihood =
-        -0.5 * (n as f64 * v.ln() + log_det + n as f64 * (1.0 + (2.0 * std::f64::consts::PI).ln()));
+        -0.5 * (n as f64 * v.ln() + log_det + fit + n as f64 * (2.0 * std::f64::consts::PI).ln());
     Some(Factored {
         l,
         r,
@@ -271,6 +318,7 @@ fn factor(pairs: &Pairs, y: &[f64], kernel: KernelKind, hyper: &Hyper) -> Option
         w,
         one_minv_one,
         log_likelihood,
+        zw,
     })
 }
 
@@ -279,9 +327,10 @@ fn likelihood_and_gradient(
     pairs: &Pairs,
     y: &[f64],
     kernel: KernelKind,
+    variance: Variance,
     hyper: &Hyper,
 ) -> Option<(f64, Vec<f64>, f64)> {
-    let f = factor(pairs, y, kernel, hyper)?;
+    let f = factor(pairs, y, kernel, variance, hyper)?;
     let n = pairs.n;
     let minv = dense::inverse_from_cholesky(&f.l, n);
     let mut g_theta = vec![0.0; pairs.d];
@@ -301,6 +350,10 @@ fn likelihood_and_gradient(
     }
     for (g, t) in g_theta.iter_mut().zip(&hyper.theta) {
         *g *= hyper.alpha / t;
+    }
+    if variance == Variance::UnitSignal {
+        // v = 1/α depends on α: −½(n ln v + z'M⁻¹z / v) adds n/(2α) − ½ z'M⁻¹z.
+        g_alpha += n as f64 / (2.0 * hyper.alpha) - 0.5 * f.zw;
     }
     Some((f.log_likelihood, g_theta, g_alpha))
 }
@@ -363,8 +416,19 @@ pub fn profile_log_likelihood(
         kernel,
         ..GpSettings::default()
     };
-    let f = Gp::fitting(x, y, &settings).ok()?;
-    likelihood_and_gradient(&f.pairs, &f.ys, kernel, hyper)
+    log_likelihood_with(x, y, &settings, hyper)
+}
+
+/// The log-likelihood of (θ, α) with the kernel and variance of `settings` (values
+/// standardised first), with its gradient `(∂/∂θ, ∂/∂α)`; the prior is not included.
+pub fn log_likelihood_with(
+    x: &[Vec<f64>],
+    y: &[f64],
+    settings: &GpSettings,
+    hyper: &Hyper,
+) -> Option<(f64, Vec<f64>, f64)> {
+    let f = Gp::fitting(x, y, settings).ok()?;
+    likelihood_and_gradient(&f.pairs, &f.ys, settings.kernel, settings.variance, hyper)
 }
 
 /// One likelihood maximisation's problem: the data's pairwise distances, the
@@ -412,10 +476,10 @@ impl Fitting<'_> {
     /// Negative log posterior (log-likelihood + log-prior) and its gradient in η.
     fn objective(&self, eta: &[f64]) -> Option<(f64, Vec<f64>)> {
         let (lt_lo, lt_hi, a_lo, a_hi) = self.bounds();
-        let d = self.d;
+        let (d, s) = (self.d, self.settings);
         let hyper = self.decode(eta);
         let (ll, mut g_theta, mut g_alpha) =
-            likelihood_and_gradient(&self.pairs, &self.ys, self.settings.kernel, &hyper)?;
+            likelihood_and_gradient(&self.pairs, &self.ys, s.kernel, s.variance, &hyper)?;
         let (lp, gp_theta, gp_alpha) = self.settings.prior.log_density(&hyper);
         g_theta.iter_mut().zip(&gp_theta).for_each(|(g, p)| *g += p);
         g_alpha += gp_alpha;
@@ -432,7 +496,8 @@ impl Fitting<'_> {
     /// Negative log posterior without the gradient (no inverse): for screening.
     fn value(&self, eta: &[f64]) -> f64 {
         let hyper = self.decode(eta);
-        factor(&self.pairs, &self.ys, self.settings.kernel, &hyper).map_or(f64::INFINITY, |f| {
+        let s = self.settings;
+        factor(&self.pairs, &self.ys, s.kernel, s.variance, &hyper).map_or(f64::INFINITY, |f| {
             -(f.log_likelihood + self.settings.prior.log_density(&hyper).0)
         })
     }
@@ -451,6 +516,38 @@ impl Gp {
         settings: &GpSettings,
         rng: &mut Rng,
     ) -> Result<Gp, GpError> {
+        if !settings.select_kernel {
+            return Gp::fit_one(x, y, settings, rng).map(|(gp, _)| gp);
+        }
+        let mut best: Option<(Gp, f64)> = None;
+        let mut last_error = None;
+        for kernel in [
+            KernelKind::Matern32,
+            KernelKind::Matern52,
+            KernelKind::SquaredExponential,
+        ] {
+            let one = GpSettings {
+                kernel,
+                select_kernel: false,
+                ..settings.clone()
+            };
+            match Gp::fit_one(x, y, &one, &mut rng.clone()) {
+                Ok((gp, f)) if best.as_ref().is_none_or(|b| f < b.1) => best = Some((gp, f)),
+                Ok(_) => {}
+                Err(e) => last_error = Some(e),
+            }
+        }
+        best.map(|(gp, _)| gp)
+            .ok_or(last_error.unwrap_or(GpError::Singular))
+    }
+
+    /// [`Self::fit`] with `settings.kernel`, returning the negative log posterior too.
+    fn fit_one(
+        x: &[Vec<f64>],
+        y: &[f64],
+        settings: &GpSettings,
+        rng: &mut Rng,
+    ) -> Result<(Gp, f64), GpError> {
         let fitting = Gp::fitting(x, y, settings)?;
         let d = fitting.d;
         // Screen candidate starts by the objective alone (no gradient, no inverse), then
@@ -479,7 +576,10 @@ impl Gp {
             }
         }
         let best = best.ok_or(GpError::Singular)?;
-        Gp::with_hyper(x, y, settings.kernel, fitting.decode(&best.x))
+        Ok((
+            Gp::conditioned(x, y, settings, fitting.decode(&best.x))?,
+            best.f,
+        ))
     }
 
     /// Fits by one local maximisation of at most `iters` steps from `start` (a warm start
@@ -505,7 +605,7 @@ impl Gp {
             Some(m) if m.f.is_finite() => fitting.decode(&m.x),
             _ => fitting.decode(&eta0),
         };
-        Gp::with_hyper(x, y, settings.kernel, hyper)
+        Gp::conditioned(x, y, settings, hyper)
     }
 
     fn fitting<'a>(
@@ -525,13 +625,30 @@ impl Gp {
         })
     }
 
-    /// Conditions on the data with given hyper-parameters (no likelihood maximisation).
+    /// Conditions on the data with given hyper-parameters (no likelihood maximisation),
+    /// the process variance profiled.
     pub fn with_hyper(
         x: &[Vec<f64>],
         y: &[f64],
         kernel: KernelKind,
         hyper: Hyper,
     ) -> Result<Gp, GpError> {
+        let settings = GpSettings {
+            kernel,
+            ..GpSettings::default()
+        };
+        Gp::conditioned(x, y, &settings, hyper)
+    }
+
+    /// Conditions on the data with given hyper-parameters and the kernel and variance of
+    /// `settings` (no likelihood maximisation).
+    pub fn conditioned(
+        x: &[Vec<f64>],
+        y: &[f64],
+        settings: &GpSettings,
+        hyper: Hyper,
+    ) -> Result<Gp, GpError> {
+        let kernel = settings.kernel;
         let d = check(x, y)?;
         if hyper.theta.len() != d {
             return Err(GpError::DimensionMismatch {
@@ -544,7 +661,7 @@ impl Gp {
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let pairs = Pairs::new(&flat, n, d);
         let (ys, y_mean, y_sd) = standardise(y);
-        let f = factor(&pairs, &ys, kernel, &hyper).ok_or(GpError::Singular)?;
+        let f = factor(&pairs, &ys, kernel, settings.variance, &hyper).ok_or(GpError::Singular)?;
         let l = f.l;
         let mut linv_one = vec![1.0; n];
         dense::forward_solve(&l, n, &mut linv_one);
@@ -584,6 +701,11 @@ impl Gp {
     /// The prior mean the model's predictions include, if any.
     pub fn prior_mean(&self) -> Option<&Arc<PriorMean>> {
         self.prior.as_ref()
+    }
+
+    /// The kernel the model was fitted with.
+    pub fn kernel(&self) -> KernelKind {
+        self.kernel
     }
 
     /// The fitted hyper-parameters.
@@ -666,6 +788,47 @@ impl Gp {
     fn mean_from(&self, x: &[f64], weighted: f64) -> f64 {
         let offset = self.prior.as_ref().map_or(0.0, |p| p.at(x));
         offset + self.y_mean + self.y_sd * (self.mu + self.hyper.alpha * weighted)
+    }
+
+    /// A point whose posterior covariance with others [`Self::predict_against`] gives:
+    /// its prediction and its solved correlations, computed once.
+    pub fn reference(&self, x: &[f64]) -> Reference {
+        let mut b = vec![0.0; self.n];
+        let prediction = self.predict_with(x, &mut b);
+        let trend = 1.0 - dense::dot(&b, &self.linv_one);
+        Reference {
+            x: x.to_vec(),
+            prediction,
+            b,
+            trend,
+        }
+    }
+
+    /// The posterior at each of `xs` with its covariance with `reference` (units of
+    /// the observations squared): what a criterion comparing a candidate with the
+    /// incumbent needs, since both are uncertain and correlated.
+    pub fn predict_against(
+        &self,
+        xs: &[Vec<f64>],
+        reference: &Reference,
+    ) -> Vec<(Prediction, f64)> {
+        let mut a = vec![0.0; self.n];
+        xs.iter()
+            .map(|x| {
+                let p = self.predict_with(x, &mut a);
+                let mut h = [0.0f64; DIM_MAX];
+                let h = &mut h[..self.d];
+                for ((hk, xk), rk) in h.iter_mut().zip(x).zip(&reference.x) {
+                    *hk = (xk - rk).abs();
+                }
+                let r = correlation(self.kernel, h, &self.hyper.theta);
+                let trend = 1.0 - dense::dot(&a, &self.linv_one);
+                let cov = self.v
+                    * (self.hyper.alpha * r - dense::dot(&a, &reference.b)
+                        + trend * reference.trend / self.one_minv_one);
+                (p, cov * self.y_sd * self.y_sd)
+            })
+            .collect()
     }
 
     fn predict_with(&self, x: &[f64], a: &mut [f64]) -> Prediction {

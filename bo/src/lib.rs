@@ -47,8 +47,9 @@ pub mod prior;
 pub mod record;
 pub mod run;
 pub mod schedule;
+pub mod warp;
 
-pub use config::{BatchStrategy, BoConfig, BoConfigBuilder, ConfigError};
+pub use config::{BatchStrategy, BoConfig, BoConfigBuilder, ConfigError, Recommend};
 pub use engram_events::Evaluation;
 /// The seedable generator (re-exported from `engram-rng`).
 pub use engram_rng as rng;

@@ -10,12 +10,13 @@ use engram_events::{Direction, Evaluation, InfillKind, Phase, TrialEvaluated};
 
 use super::acquisition::{Acquisition, Criterion};
 use super::cmaes;
-use super::config::{BatchStrategy, BoConfig};
-use super::gp::{Gp, GpError};
+use super::config::{BatchStrategy, BoConfig, Recommend};
+use super::gp::{Gp, GpError, GpSettings};
 use super::lhs::maximin_lhs;
 use super::prior::{data_weight, fit_source, PriorMean};
 use super::rng::{Purpose, Rng};
 use super::schedule::AnchorFit;
+use super::warp::Warp;
 
 /// What went wrong between the optimiser and its caller.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -95,11 +96,12 @@ pub struct Recommendation {
     pub predicted: Option<f64>,
 }
 
-/// A fitted model with the points (and minimisation values) it was conditioned on.
-type ModelOnPoints = (Gp, Vec<Vec<f64>>, Vec<f64>);
+/// A fitted model with the points and values it was conditioned on (minimisation values,
+/// less the prior mean or warped), and the warp that maps its predictions back.
+type ModelOnPoints = (Gp, Vec<Vec<f64>>, Vec<f64>, Warp);
 
-/// The recommendation's model and the points it holds.
-type FinalModel = (Gp, Vec<Vec<f64>>);
+/// The recommendation's model, the points it holds, and its warp.
+type FinalModel = (Gp, Vec<Vec<f64>>, Warp);
 
 /// One BO run as an ask/tell state machine.
 #[derive(Debug, Clone)]
@@ -265,22 +267,27 @@ impl Optimizer {
         out
     }
 
-    /// The transfer prior on data `x`, `y` (its weight: similarity × what the data say),
-    /// and the residuals `y − prior(x)` a model with that prior is fitted on; no prior
-    /// and `y` itself without a source or at weight 0.
-    fn residuals(&self, x: &[Vec<f64>], y: &[f64]) -> (Option<Arc<PriorMean>>, Vec<f64>) {
+    /// The values a model of data `x`, `y` is fitted on: with a transfer prior (its
+    /// weight: similarity × what the data say), the residuals `y − prior(x)`; without
+    /// one (no source, or weight 0), `y` through the run's output warp fitted to `y`.
+    fn residuals(&self, x: &[Vec<f64>], y: &[f64]) -> (Option<Arc<PriorMean>>, Vec<f64>, Warp) {
+        let unwarped = || {
+            let warp = Warp::fit(self.config.warp, y);
+            (None, y.iter().map(|v| warp.forward(*v)).collect(), warp)
+        };
         let (Some(source), Some(config)) = (&self.source, &self.config.prior) else {
-            return (None, y.to_vec());
+            return unwarped();
         };
         let at: Vec<f64> = x.iter().map(|p| source.mean_at(p)).collect();
         let weight = config.similarity_weight * data_weight(&at, y);
         if weight <= 0.0 {
-            return (None, y.to_vec());
+            return unwarped();
         }
         let residuals = y.iter().zip(&at).map(|(v, m)| v - weight * m).collect();
         (
             Some(Arc::new(PriorMean::new(source.clone(), weight))),
             residuals,
+            Warp::IDENTITY,
         )
     }
 
@@ -296,23 +303,23 @@ impl Optimizer {
         rng: &mut Rng,
     ) -> Result<ModelOnPoints, GpError> {
         let schedule = self.config.schedule;
-        let (prior, r) = self.residuals(x, y);
+        let (prior, r, warp) = self.residuals(x, y);
         let (kx, ky) = schedule.kept(x, &r);
         let Some(a) = schedule.anchor(x.len()) else {
             let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
-            return Ok((gp.with_prior_mean(prior.clone()), kx, ky));
+            return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
         };
         let cached = self
             .anchor
             .as_ref()
             .filter(|c| c.iterations == its[..a])
-            .map(|c| c.hyper.clone());
-        let hyper = match cached {
+            .map(|c| (c.hyper.clone(), c.kernel));
+        let (hyper, kernel) = match cached {
             Some(h) => h,
             None => {
                 // The anchor's residuals use the prior weight its own prefix gives, so
                 // that its fit depends on the prefix alone (a resume refits it the same).
-                let (_, pr) = self.residuals(&x[..a], &y[..a]);
+                let (_, pr, _) = self.residuals(&x[..a], &y[..a]);
                 let (px, py) = schedule.kept(&x[..a], &pr);
                 let mut anchor_rng = Rng::stream(self.config.seed, Purpose::AnchorFit, a as u64);
                 match Gp::fit(&px, &py, &self.config.gp, &mut anchor_rng) {
@@ -320,20 +327,26 @@ impl Optimizer {
                         self.anchor = Some(AnchorFit {
                             iterations: its[..a].to_vec(),
                             hyper: gp.hyper().clone(),
+                            kernel: gp.kernel(),
                         });
-                        gp.hyper().clone()
+                        (gp.hyper().clone(), gp.kernel())
                     }
                     // A degenerate prefix (constant scores, say): fit the data in full
                     // rather than fall back to random points until the next anchor.
                     Err(_) => {
                         let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
-                        return Ok((gp.with_prior_mean(prior.clone()), kx, ky));
+                        return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
                     }
                 }
             }
         };
-        let gp = Gp::refine(&kx, &ky, &self.config.gp, &hyper, schedule.refine_iters)?;
-        Ok((gp.with_prior_mean(prior.clone()), kx, ky))
+        let settings = GpSettings {
+            kernel,
+            select_kernel: false,
+            ..self.config.gp.clone()
+        };
+        let gp = Gp::refine(&kx, &ky, &settings, &hyper, schedule.refine_iters)?;
+        Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp))
     }
 
     /// The next point to evaluate, or `None` once the whole budget has been asked.
@@ -448,16 +461,16 @@ impl Optimizer {
         if x.len() < 2 {
             return Ok(None);
         }
-        let (prior, r) = self.residuals(&x, &y);
+        let (prior, r, warp) = self.residuals(&x, &y);
         let (kx, ky) = self.config.schedule.kept(&x, &r);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
         let gp = Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?;
-        Ok(Some((gp.with_prior_mean(prior.clone()), kx)))
+        Ok(Some((gp.with_prior_mean(prior.clone()), kx, warp)))
     }
 
     fn predict_at(&self, unit: &[f64]) -> Result<Option<f64>, BoError> {
-        Ok(self.final_model()?.map(|(gp, _)| {
-            let m = gp.predict(unit).mean;
+        Ok(self.final_model()?.map(|(gp, _, warp)| {
+            let m = warp.inverse(gp.predict(unit).mean);
             self.to_min(m) // to_min is its own inverse
         }))
     }
@@ -471,7 +484,7 @@ impl Optimizer {
         let (_, x, y) = self.model_data();
         let rec = match self.final_model()? {
             // Among the points the model holds.
-            Some((gp, x)) => {
+            Some((gp, x, warp)) => {
                 let means = gp.predict_many(&x);
                 let (i, m) = means
                     .iter()
@@ -479,9 +492,44 @@ impl Optimizer {
                     .min_by(|a, b| a.1.mean.total_cmp(&b.1.mean))
                     .map(|(i, p)| (i, p.mean))
                     .unwrap_or((0, 0.0));
+                let (unit, m) = match self.config.recommend() {
+                    Recommend::Evaluated => (x[i].clone(), m),
+                    Recommend::Box { sd_weight } => {
+                        let mut risk = |pop: &[Vec<f64>]| -> Vec<f64> {
+                            gp.predict_many(pop)
+                                .into_iter()
+                                .map(|p| p.mean + sd_weight * p.sd)
+                                .collect()
+                        };
+                        let d = self.config.dim;
+                        let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 1);
+                        let settings = crate::cmaes::CmaesSettings {
+                            sigma0: 0.05,
+                            restarts: 0,
+                            ..crate::cmaes::CmaesSettings::default()
+                        };
+                        let found = cmaes::minimize_from(
+                            &mut risk,
+                            &[x[i].clone()],
+                            &vec![0.0; d],
+                            &vec![1.0; d],
+                            &settings,
+                            &mut rng,
+                        );
+                        let at_best = means[i].mean + sd_weight * means[i].sd;
+                        if found.f < at_best {
+                            let unit: Vec<f64> =
+                                found.x.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+                            let m = gp.predict(&unit).mean;
+                            (unit, m)
+                        } else {
+                            (x[i].clone(), m)
+                        }
+                    }
+                };
                 Recommendation {
-                    unit: x[i].clone(),
-                    predicted: Some(self.to_min(m)),
+                    unit,
+                    predicted: Some(self.to_min(warp.inverse(m))),
                 }
             }
             None => Recommendation {
@@ -519,6 +567,7 @@ impl Optimizer {
                 paper_compat: true,
             },
             InfillKind::Ei => Criterion::Ei,
+            InfillKind::NoisyEi => Criterion::NoisyEi,
             InfillKind::ConfidenceBound => Criterion::ConfidenceBound {
                 kappa: self.config.kappa,
             },
@@ -568,7 +617,7 @@ impl Optimizer {
             .min_by(|a, b| a.1.total_cmp(b.1))
             .map(|(i, _)| x[i].clone())
             .unwrap_or_else(|| vec![0.5; d]);
-        let (mut gp, mut x, mut y) = match self.proposal_model(&its, &x, &y, &mut rng) {
+        let (mut gp, mut x, mut y, warp) = match self.proposal_model(&its, &x, &y, &mut rng) {
             Ok(model) => model,
             // No usable model (degenerate data): explore at random rather than stop.
             Err(_) => return Ok(((0..d).map(|_| rng.uniform()).collect(), None)),
@@ -591,7 +640,12 @@ impl Optimizer {
                 x.push(p.clone());
                 y.push(lie);
             }
-            gp = Gp::with_hyper(&x, &y, self.config.gp.kernel, gp.hyper().clone())?;
+            let settings = GpSettings {
+                kernel: gp.kernel(),
+                select_kernel: false,
+                ..self.config.gp.clone()
+            };
+            gp = Gp::conditioned(&x, &y, &settings, gp.hyper().clone())?;
             gp = gp.with_prior_mean(prior.clone());
         }
         let acquisition = Acquisition::new(&gp, self.criterion(), &x);
@@ -610,6 +664,6 @@ impl Optimizer {
             &mut rng,
         );
         let unit = result.x.iter().map(|v| v.clamp(0.0, 1.0)).collect();
-        Ok((unit, Some(self.to_min(best_mean))))
+        Ok((unit, Some(self.to_min(warp.inverse(best_mean)))))
     }
 }

@@ -109,6 +109,8 @@ pub(crate) struct AnchorFit {
     pub iterations: Vec<u32>,
     /// The fitted hyper-parameters.
     pub hyper: Hyper,
+    /// The kernel they belong to (the one selected, when the settings select).
+    pub kernel: engram_events::KernelKind,
 }
 
 #[cfg(test)]

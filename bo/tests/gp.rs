@@ -1,6 +1,6 @@
 //! The Gaussian process against closed forms and finite differences.
 
-use engram_bo::gp::{profile_log_likelihood, Gp, GpSettings, Hyper};
+use engram_bo::gp::{log_likelihood_with, profile_log_likelihood, Gp, GpSettings, Hyper, Variance};
 use engram_bo::rng::Rng;
 use engram_events::KernelKind;
 
@@ -117,27 +117,34 @@ fn likelihood_gradient_matches_finite_differences() {
             theta: vec![0.3, 0.8, 0.5],
             alpha: 0.85,
         };
-        let (_, g_theta, g_alpha) = profile_log_likelihood(&x, &y, kernel, &hyper).unwrap();
-        let f = |h: &Hyper| profile_log_likelihood(&x, &y, kernel, h).unwrap().0;
-        let eps = 1e-6;
-        for (k, g) in g_theta.iter().enumerate() {
+        for variance in [Variance::Profiled, Variance::UnitSignal] {
+            let settings = GpSettings {
+                kernel,
+                variance,
+                ..GpSettings::default()
+            };
+            let (_, g_theta, g_alpha) = log_likelihood_with(&x, &y, &settings, &hyper).unwrap();
+            let f = |h: &Hyper| log_likelihood_with(&x, &y, &settings, h).unwrap().0;
+            let eps = 1e-6;
+            for (k, g) in g_theta.iter().enumerate() {
+                let (mut up, mut dn) = (hyper.clone(), hyper.clone());
+                up.theta[k] += eps;
+                dn.theta[k] -= eps;
+                let fd = (f(&up) - f(&dn)) / (2.0 * eps);
+                assert!(
+                    (fd - g).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "{kernel:?} {variance:?} θ{k}: {fd} vs {g}"
+                );
+            }
             let (mut up, mut dn) = (hyper.clone(), hyper.clone());
-            up.theta[k] += eps;
-            dn.theta[k] -= eps;
+            up.alpha += eps;
+            dn.alpha -= eps;
             let fd = (f(&up) - f(&dn)) / (2.0 * eps);
             assert!(
-                (fd - g).abs() < 1e-5 * (1.0 + fd.abs()),
-                "{kernel:?} θ{k}: {fd} vs {g}"
+                (fd - g_alpha).abs() < 1e-5 * (1.0 + fd.abs()),
+                "{kernel:?} {variance:?} α: {fd} vs {g_alpha}"
             );
         }
-        let (mut up, mut dn) = (hyper.clone(), hyper.clone());
-        up.alpha += eps;
-        dn.alpha -= eps;
-        let fd = (f(&up) - f(&dn)) / (2.0 * eps);
-        assert!(
-            (fd - g_alpha).abs() < 1e-5 * (1.0 + fd.abs()),
-            "{kernel:?} α: {fd} vs {g_alpha}"
-        );
     }
 }
 
@@ -193,4 +200,69 @@ fn bad_data_is_a_typed_error() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("not finite"), "{err}");
+}
+
+#[test]
+fn the_covariance_against_a_reference_is_the_posterior_covariance() {
+    // At the reference itself it is the posterior variance; between two far points of
+    // a short-length-scale model it vanishes; and it is symmetric.
+    let mut rng = Rng::new(5);
+    let x: Vec<Vec<f64>> = (0..20)
+        .map(|_| (0..2).map(|_| rng.uniform()).collect())
+        .collect();
+    let y: Vec<f64> = x.iter().map(|p| (5.0 * p[0]).sin() + p[1]).collect();
+    let gp = Gp::with_hyper(
+        &x,
+        &y,
+        KernelKind::Matern32,
+        Hyper {
+            theta: vec![0.2, 0.3],
+            alpha: 0.95,
+        },
+    )
+    .unwrap();
+    let (a, b) = (vec![0.31, 0.72], vec![0.64, 0.18]);
+    let ra = gp.reference(&a);
+    let rb = gp.reference(&b);
+    let (p, cov) = gp.predict_against(std::slice::from_ref(&a), &ra)[0];
+    assert!(
+        (cov - p.sd * p.sd).abs() < 1e-10 * (1.0 + cov.abs()),
+        "{cov} vs {}",
+        p.sd * p.sd
+    );
+    let ab = gp.predict_against(std::slice::from_ref(&b), &ra)[0].1;
+    let ba = gp.predict_against(std::slice::from_ref(&a), &rb)[0].1;
+    assert!((ab - ba).abs() < 1e-10 * (1.0 + ab.abs()), "{ab} vs {ba}");
+    assert!(ab.abs() < p.sd * p.sd, "{ab}");
+}
+
+#[test]
+fn noisy_ei_never_asks_again_at_the_incumbent() {
+    use engram_bo::acquisition::{Acquisition, Criterion};
+    let mut rng = Rng::new(8);
+    let x: Vec<Vec<f64>> = (0..15)
+        .map(|_| (0..2).map(|_| rng.uniform()).collect())
+        .collect();
+    let y: Vec<f64> = x
+        .iter()
+        .map(|p| (p[0] - 0.4).powi(2) + (p[1] - 0.6).powi(2) + 0.05 * rng.normal())
+        .collect();
+    let gp = Gp::fit(&x, &y, &GpSettings::default(), &mut Rng::new(2)).unwrap();
+    let means = gp.predict_many(&x);
+    let best = (0..x.len())
+        .min_by(|&a, &b| means[a].mean.total_cmp(&means[b].mean))
+        .unwrap();
+    let nei = Acquisition::new(&gp, Criterion::NoisyEi, &x);
+    let ei = Acquisition::new(&gp, Criterion::Ei, &x);
+    let near: Vec<f64> = x[best].iter().map(|v| (v + 0.03).min(1.0)).collect();
+    let at = nei.rank_many(&[x[best].clone(), near.clone()]);
+    assert!(
+        at[0] < at[1] - 3.0,
+        "incumbent {} vs nearby {}",
+        at[0],
+        at[1]
+    );
+    // EI over the best mean, blind to the incumbent's own uncertainty, does not see it.
+    let plain = ei.rank_many(&[x[best].clone()])[0];
+    assert!(plain > at[0] + 3.0, "EI {plain} vs noisy EI {}", at[0]);
 }

@@ -2,7 +2,11 @@
 
 use engram_bo::rng::Rng;
 use engram_bo::schedule::ModelSchedule;
-use engram_bo::{BatchStrategy, BoConfig, BoError, Evaluation, Optimizer, Proposal};
+use engram_bo::warp::OutputWarp;
+use engram_bo::Recommend;
+use engram_bo::{
+    BatchStrategy, BoConfig, BoConfigBuilder, BoError, Evaluation, Optimizer, Proposal,
+};
 use engram_events::{Budget, Direction, InfillKind, Phase, TrialEvaluated};
 
 /// Branin on [−5, 10] × [0, 15]; global minimum 0.397887.
@@ -31,7 +35,7 @@ fn branin_config(seed: u64) -> BoConfig {
     branin_config_with(seed, ModelSchedule::default())
 }
 
-fn branin_config_with(seed: u64, schedule: ModelSchedule) -> BoConfig {
+fn branin_builder(seed: u64) -> BoConfigBuilder {
     BoConfig::builder(2)
         .budget(Budget {
             init: 10,
@@ -40,9 +44,10 @@ fn branin_config_with(seed: u64, schedule: ModelSchedule) -> BoConfig {
         })
         .direction(Direction::Minimize)
         .seed(seed)
-        .schedule(schedule)
-        .build()
-        .unwrap()
+}
+
+fn branin_config_with(seed: u64, schedule: ModelSchedule) -> BoConfig {
+    branin_builder(seed).schedule(schedule).build().unwrap()
 }
 
 #[test]
@@ -94,7 +99,16 @@ fn resuming_after_a_kill_gives_the_uninterrupted_sequence() {
             },
         )
     };
-    let configs: [&dyn Fn(u64) -> BoConfig; 2] = [&branin_config, &capped];
+    // Engram's engine: the confidence bound, the recommendation searched over the box,
+    // with output warping on.
+    let engine = |seed| {
+        branin_builder(seed)
+            .infill(InfillKind::ConfidenceBound)
+            .warp(OutputWarp::YeoJohnson)
+            .build()
+            .unwrap()
+    };
+    let configs: [&dyn Fn(u64) -> BoConfig; 3] = [&branin_config, &capped, &engine];
     for config in configs {
         let f = |u: &[f64]| branin(u);
         let mut reference = Vec::new();
@@ -284,6 +298,7 @@ fn every_criterion_runs_to_the_end() {
         InfillKind::EqiPaperCompat,
         InfillKind::Ei,
         InfillKind::ConfidenceBound,
+        InfillKind::NoisyEi,
     ] {
         let config = BoConfig::builder(3)
             .budget(Budget {
@@ -325,4 +340,54 @@ fn constant_scores_do_not_crash_the_model() {
     }
     assert!(opt.is_finished());
     assert_eq!(opt.final_scores(), [0.0, 0.0]);
+}
+
+#[test]
+fn the_box_recommendation_is_the_default_of_the_confidence_bound_only() {
+    let cb = BoConfig::builder(2)
+        .infill(InfillKind::ConfidenceBound)
+        .build()
+        .unwrap();
+    assert_eq!(cb.recommend(), Recommend::Box { sd_weight: 1.0 });
+    for infill in [InfillKind::Eqi, InfillKind::EqiPaperCompat, InfillKind::Ei] {
+        let c = BoConfig::builder(2).infill(infill).build().unwrap();
+        assert_eq!(c.recommend(), Recommend::Evaluated, "{infill:?}");
+    }
+    let set = BoConfig::builder(2)
+        .infill(InfillKind::ConfidenceBound)
+        .recommend(Recommend::Evaluated)
+        .build()
+        .unwrap();
+    assert_eq!(set.recommend(), Recommend::Evaluated);
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let err = BoConfig::builder(2)
+            .recommend(Recommend::Box { sd_weight: bad })
+            .build()
+            .unwrap_err();
+        assert!(err.to_string().contains("sd weight"), "{err}");
+    }
+}
+
+#[test]
+fn a_box_recommendation_is_no_worse_by_its_own_measure_than_the_evaluated_one() {
+    // The same run recommended both ways: the box search starts at the evaluated
+    // recommendation and keeps it unless it finds a lower mean + sd, so its predicted
+    // value is at least as good; on noisy Branin it also lands near an optimum.
+    for seed in 0..3 {
+        let run = |recommend| {
+            let config = branin_builder(seed)
+                .infill(InfillKind::ConfidenceBound)
+                .recommend(recommend)
+                .build()
+                .unwrap();
+            let mut opt = Optimizer::new(config);
+            run_to_end(&mut opt, &mut Rng::new(seed), branin, &mut Vec::new());
+            opt.recommendation().unwrap()
+        };
+        let evaluated = run(Recommend::Evaluated);
+        let boxed = run(Recommend::Box { sd_weight: 0.0 });
+        let (e, b) = (evaluated.predicted.unwrap(), boxed.predicted.unwrap());
+        assert!(b <= e + 1e-9, "seed {seed}: box {b} vs evaluated {e}");
+        assert!(branin(&boxed.unit) < 5.0, "seed {seed}: {:?}", boxed.unit);
+    }
 }

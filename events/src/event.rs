@@ -84,6 +84,8 @@ pub enum InfillKind {
     Ei,
     /// Confidence bound (lower for minimisation, upper for maximisation).
     ConfidenceBound,
+    /// Noisy Expected Improvement over the incumbent, correlation included.
+    NoisyEi,
 }
 
 /// Covariance kernel of the Gaussian-process surrogate (all tensor-product, anisotropic).

@@ -109,6 +109,7 @@ fn arm_from(transfer_count: usize, source: SourceChoice, infill: InfillKind) -> 
         InfillKind::EqiPaperCompat => format!("{base}-eqi-paper"),
         InfillKind::Ei => format!("{base}-ei"),
         InfillKind::ConfidenceBound => format!("{base}-cb"),
+        InfillKind::NoisyEi => format!("{base}-nei"),
     };
     Arm {
         name,

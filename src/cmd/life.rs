@@ -52,7 +52,8 @@ pub struct Args {
     seed: u64,
     #[command(flatten)]
     compare: CompareArgs,
-    /// Infill criterion of every run.
+    /// Infill criterion of every run (default: the paper's EQI, with which the transfer
+    /// results in the README were measured; `cb` is `engram optimize`'s default engine).
     #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
     infill: InfillArg,
     /// Where trials are evaluated: an evaluator in this process, or one started
@@ -97,6 +98,9 @@ pub enum InfillArg {
     Eqi,
     /// Expected improvement.
     Ei,
+    /// Engram's engine (`engram optimize`'s default): a confidence bound, κ = 3, the
+    /// recommendation searched over the whole box.
+    Cb,
 }
 
 impl From<InfillArg> for InfillKind {
@@ -104,6 +108,7 @@ impl From<InfillArg> for InfillKind {
         match i {
             InfillArg::Eqi => InfillKind::Eqi,
             InfillArg::Ei => InfillKind::Ei,
+            InfillArg::Cb => InfillKind::ConfidenceBound,
         }
     }
 }

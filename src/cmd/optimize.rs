@@ -37,9 +37,11 @@ pub struct Args {
     /// EQI quantile level β.
     #[arg(long, default_value_t = 0.7)]
     beta: f64,
-    /// Acquisition function.
-    #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
-    infill: InfillArg,
+    /// Acquisition function. Default: Engram's engine, a confidence bound (κ = 3) with
+    /// the recommendation searched over the whole box; `eqi` is the paper's criterion
+    /// (README: "Optimiser" has the benchmark behind the choice).
+    #[arg(long, value_enum)]
+    infill: Option<InfillArg>,
     /// The paper's engine, for comparison: mlrMBO's EQI (τ for τ², nugget in s), a plain
     /// maximum-likelihood fit on every point at every proposal, CMA-ES from the best
     /// evaluated point. The default engine adds priors on the GP's hyper-parameters,
@@ -82,8 +84,10 @@ pub enum InfillArg {
     Eqi,
     /// Expected Improvement.
     Ei,
-    /// Confidence bound.
+    /// Confidence bound (κ = 3), recommendation over the whole box: the default.
     Cb,
+    /// Noisy Expected Improvement over the incumbent.
+    Nei,
 }
 
 /// The surrogate kernels `--kernel` offers.
@@ -112,11 +116,12 @@ impl Args {
     /// `--paper-compat` (which only EQI has).
     fn infill_kind(&self) -> anyhow::Result<InfillKind> {
         Ok(match (self.infill, self.paper_compat) {
-            (InfillArg::Eqi, false) => InfillKind::Eqi,
-            (InfillArg::Eqi, true) => InfillKind::EqiPaperCompat,
-            (_, true) => bail!("--paper-compat applies to --infill eqi only"),
-            (InfillArg::Ei, false) => InfillKind::Ei,
-            (InfillArg::Cb, false) => InfillKind::ConfidenceBound,
+            (None | Some(InfillArg::Eqi), true) => InfillKind::EqiPaperCompat,
+            (Some(_), true) => bail!("--paper-compat applies to --infill eqi only"),
+            (None | Some(InfillArg::Cb), false) => InfillKind::ConfidenceBound,
+            (Some(InfillArg::Eqi), false) => InfillKind::Eqi,
+            (Some(InfillArg::Ei), false) => InfillKind::Ei,
+            (Some(InfillArg::Nei), false) => InfillKind::NoisyEi,
         })
     }
 }
