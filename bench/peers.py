@@ -53,7 +53,9 @@ ENGINE = (subprocess.run(["git", "-C", ROOT, "describe", "--always", "--dirty=+d
                          text=True).stdout.strip() or "unknown")
 PINS_BY_NAME = {"bayes_opt": PINS[0], "skopt": PINS[1], "optuna": PINS[2], "botorch": PINS[3],
                 "botorch_rs": PINS[5], "hebo": PINS_HEBO[0]}
-METHODS = ["engram", "engram:rec=evaluated", "engram-eqi", "engram-paper", "botorch", "botorch_rs", "hebo", "bayes_opt", "skopt", "optuna", "random"]
+# HEBO is opt-in (`--methods …,hebo`): one run at the paper's budget takes over 10 minutes here.
+METHODS = ["engram", "engram:rec=evaluated", "engram-eqi", "engram-paper", "botorch", "botorch_rs", "bayes_opt",
+           "skopt", "optuna", "random"]
 
 
 def ensure_venv(venv=VENV, pins=PINS):
