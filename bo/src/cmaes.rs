@@ -40,6 +40,18 @@ impl CmaesSettings {
     }
 }
 
+impl CmaesSettings {
+    /// A single local run from its start (small first step, no restart): how the
+    /// recommendation refines the best evaluated point on the final model.
+    pub fn local_search() -> CmaesSettings {
+        CmaesSettings {
+            sigma0: 0.05,
+            restarts: 0,
+            ..CmaesSettings::default()
+        }
+    }
+}
+
 impl Default for CmaesSettings {
     /// Engram's: 512 screened candidates choose the starts, 1 000 evaluations (no worse
     /// than 2 000 on the paired ablation of `bench/peers.py`, README "Optimiser", at half

@@ -10,7 +10,7 @@
 use engram_events::KernelKind;
 
 use super::dense;
-use super::kernel::{correlation, dlog_factor};
+use super::kernel::{correlation, correlation_between, correlations_along, dlog_factor, scales};
 use super::lbfgs;
 use super::prior::PriorMean;
 use super::rng::Rng;
@@ -161,6 +161,18 @@ impl Default for GpSettings {
     }
 }
 
+impl GpSettings {
+    /// These settings with `kernel` alone (no selection): how a model is refitted or
+    /// conditioned once its kernel is known.
+    pub fn with_kernel(&self, kernel: KernelKind) -> GpSettings {
+        GpSettings {
+            kernel,
+            select_kernel: false,
+            ..self.clone()
+        }
+    }
+}
+
 /// Kernel hyper-parameters: length-scales and the signal share of the variance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Hyper {
@@ -197,7 +209,10 @@ pub struct Gp {
     kernel: KernelKind,
     d: usize,
     n: usize,
-    x: Vec<f64>,
+    /// The kernel's per-dimension factors ([`scales`]) under `hyper`.
+    scale: Vec<f64>,
+    /// The observations' inputs times `scale`, n × d.
+    xs: Vec<f64>,
     hyper: Hyper,
     y_mean: f64,
     y_sd: f64,
@@ -260,8 +275,9 @@ fn factor(
     hyper: &Hyper,
 ) -> Option<Factored> {
     let n = pairs.n;
+    let scale = scales(kernel, &hyper.theta);
     let r: Vec<f64> = (0..n * (n - 1) / 2)
-        .map(|p| correlation(kernel, pairs.pair(p), &hyper.theta))
+        .map(|p| correlation(kernel, pairs.pair(p), &scale))
         .collect();
     let mut m = vec![0.0; n * n];
     let mut l = Vec::new();
@@ -335,6 +351,7 @@ fn likelihood_and_gradient(
     let minv = dense::inverse_from_cholesky(&f.l, n);
     let mut g_theta = vec![0.0; pairs.d];
     let mut g_alpha = 0.0;
+    let scale = scales(kernel, &hyper.theta);
     let mut p = 0;
     for i in 0..n {
         for j in (i + 1)..n {
@@ -342,8 +359,8 @@ fn likelihood_and_gradient(
             let qr = q * f.r[p];
             g_alpha += qr;
             let h = pairs.pair(p);
-            for ((g, hk), tk) in g_theta.iter_mut().zip(h).zip(&hyper.theta) {
-                *g += qr * dlog_factor(kernel, *hk, *tk);
+            for ((g, hk), sk) in g_theta.iter_mut().zip(h).zip(&scale) {
+                *g += qr * dlog_factor(kernel, hk * sk);
             }
             p += 1;
         }
@@ -402,21 +419,6 @@ fn standardise(y: &[f64]) -> (Vec<f64>, f64, f64) {
     let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
     let sd = if var > 0.0 { var.sqrt() } else { 1.0 };
     (y.iter().map(|v| (v - mean) / sd).collect(), mean, sd)
-}
-
-/// The concentrated log-likelihood of (θ, α) for data `x`, `y` (values standardised
-/// first, as in [`Gp::fit`]), with its gradient `(∂/∂θ, ∂/∂α)`. `None` if singular.
-pub fn profile_log_likelihood(
-    x: &[Vec<f64>],
-    y: &[f64],
-    kernel: KernelKind,
-    hyper: &Hyper,
-) -> Option<(f64, Vec<f64>, f64)> {
-    let settings = GpSettings {
-        kernel,
-        ..GpSettings::default()
-    };
-    log_likelihood_with(x, y, &settings, hyper)
 }
 
 /// The log-likelihood of (θ, α) with the kernel and variance of `settings` (values
@@ -526,11 +528,7 @@ impl Gp {
             KernelKind::Matern52,
             KernelKind::SquaredExponential,
         ] {
-            let one = GpSettings {
-                kernel,
-                select_kernel: false,
-                ..settings.clone()
-            };
+            let one = settings.with_kernel(kernel);
             match Gp::fit_one(x, y, &one, &mut rng.clone()) {
                 Ok((gp, f)) if best.as_ref().is_none_or(|b| f < b.1) => best = Some((gp, f)),
                 Ok(_) => {}
@@ -669,11 +667,17 @@ impl Gp {
         assert_eq!(flat.len(), n * d, "GP design is not n × d");
         assert_eq!(l.len(), n * n, "GP Cholesky factor is not n × n");
         assert_eq!(f.w.len(), n, "GP weights are not n");
+        let scale = scales(kernel, &hyper.theta);
+        let xs = flat
+            .chunks_exact(d)
+            .flat_map(|p| p.iter().zip(&scale).map(|(v, s)| v * s))
+            .collect();
         Ok(Gp {
             kernel,
             d,
             n,
-            x: flat,
+            scale,
+            xs,
             hyper,
             y_mean,
             y_sd,
@@ -740,26 +744,36 @@ impl Gp {
 
     /// Posterior at one point.
     pub fn predict(&self, x: &[f64]) -> Prediction {
-        let mut buf = vec![0.0; self.n];
-        self.predict_with(x, &mut buf)
+        self.predict_many(std::slice::from_ref(&x.to_vec()))[0]
     }
 
-    /// Posterior at many points.
+    /// Posterior at many points (each exactly as [`Self::predict`] would give it).
     pub fn predict_many(&self, xs: &[Vec<f64>]) -> Vec<Prediction> {
-        let mut buf = vec![0.0; self.n];
-        xs.iter().map(|x| self.predict_with(x, &mut buf)).collect()
+        let mut out = Vec::with_capacity(xs.len());
+        let mut block = Block::new(self, xs.len());
+        for chunk in xs.chunks(BLOCK) {
+            block.solve(self, chunk, None);
+            out.extend(block.solved.iter().map(|s| s.prediction));
+        }
+        out
     }
 
     /// The posterior mean alone at one point (no variance: cheaper by a triangular
     /// solve), prior mean included.
     pub fn mean_at(&self, x: &[f64]) -> f64 {
-        let weighted = self.correlations(x, |_, _| {});
+        let mut scaled = [0.0f64; DIM_MAX];
+        let scaled = self.scale_into(x, &mut scaled);
+        let weighted = self
+            .xs
+            .chunks_exact(self.d)
+            .zip(&self.w)
+            .map(|(xi, wi)| correlation_between(self.kernel, scaled, xi) * wi)
+            .fold(0.0, |acc, v| acc + v);
         self.mean_from(x, weighted)
     }
 
-    /// The correlations of `x` with every observation, each handed to `each` (its
-    /// index, its value); returns their sum weighted by the model's weights.
-    fn correlations(&self, x: &[f64], mut each: impl FnMut(usize, f64)) -> f64 {
+    /// `x` multiplied by the kernel's per-dimension scales, in `buf`.
+    fn scale_into<'b>(&self, x: &[f64], buf: &'b mut [f64; DIM_MAX]) -> &'b [f64] {
         let d = self.d;
         // A point of another dimension would be silently cut short by the zips below.
         assert_eq!(
@@ -768,19 +782,10 @@ impl Gp {
             "GP of dimension {d} asked at a point of dimension {}",
             x.len()
         );
-        assert!(d <= DIM_MAX);
-        let mut h = [0.0f64; DIM_MAX];
-        let h = &mut h[..d];
-        let mut weighted = 0.0;
-        for (i, (xi, wi)) in self.x.chunks_exact(d).zip(&self.w).enumerate() {
-            for ((hk, xk), xik) in h.iter_mut().zip(x).zip(xi) {
-                *hk = (xk - xik).abs();
-            }
-            let r = correlation(self.kernel, h, &self.hyper.theta);
-            weighted += r * wi;
-            each(i, r);
+        for ((b, v), s) in buf.iter_mut().zip(x).zip(&self.scale) {
+            *b = v * s;
         }
-        weighted
+        &buf[..d]
     }
 
     /// The posterior mean at `x` in the units of the observations, prior mean included,
@@ -793,14 +798,14 @@ impl Gp {
     /// A point whose posterior covariance with others [`Self::predict_against`] gives:
     /// its prediction and its solved correlations, computed once.
     pub fn reference(&self, x: &[f64]) -> Reference {
-        let mut b = vec![0.0; self.n];
-        let prediction = self.predict_with(x, &mut b);
-        let trend = 1.0 - dense::dot(&b, &self.linv_one);
+        let mut block = Block::new(self, 1);
+        block.solve(self, std::slice::from_ref(&x.to_vec()), None);
+        let s = block.solved[0];
         Reference {
             x: x.to_vec(),
-            prediction,
-            b,
-            trend,
+            prediction: s.prediction,
+            b: block.column(0),
+            trend: s.trend,
         }
     }
 
@@ -812,41 +817,140 @@ impl Gp {
         xs: &[Vec<f64>],
         reference: &Reference,
     ) -> Vec<(Prediction, f64)> {
-        let mut a = vec![0.0; self.n];
-        xs.iter()
-            .map(|x| {
-                let p = self.predict_with(x, &mut a);
-                let mut h = [0.0f64; DIM_MAX];
-                let h = &mut h[..self.d];
-                for ((hk, xk), rk) in h.iter_mut().zip(x).zip(&reference.x) {
-                    *hk = (xk - rk).abs();
-                }
-                let r = correlation(self.kernel, h, &self.hyper.theta);
-                let trend = 1.0 - dense::dot(&a, &self.linv_one);
+        let mut scaled = [0.0f64; DIM_MAX];
+        let at = self.scale_into(&reference.x, &mut scaled);
+        let mut out = Vec::with_capacity(xs.len());
+        let mut block = Block::new(self, xs.len());
+        for chunk in xs.chunks(BLOCK) {
+            block.solve(self, chunk, Some(&reference.b));
+            for (x, s) in chunk.iter().zip(&block.solved) {
+                let mut candidate = [0.0f64; DIM_MAX];
+                let candidate = self.scale_into(x, &mut candidate);
+                let r = correlation_between(self.kernel, candidate, at);
                 let cov = self.v
-                    * (self.hyper.alpha * r - dense::dot(&a, &reference.b)
-                        + trend * reference.trend / self.one_minv_one);
-                (p, cov * self.y_sd * self.y_sd)
-            })
-            .collect()
+                    * (self.hyper.alpha * r - s.against
+                        + s.trend * reference.trend / self.one_minv_one);
+                out.push((s.prediction, cov * self.y_sd * self.y_sd));
+            }
+        }
+        out
+    }
+}
+
+/// Points predicted together: a block's solved correlations stay in cache, and the
+/// triangular solve runs along the block (contiguous, vectorised) instead of along
+/// one point's short rows.
+const BLOCK: usize = 32;
+const _: () = assert!(BLOCK <= crate::kernel::ALONG_MAX);
+
+/// What one point of a block yields.
+#[derive(Debug, Clone, Copy)]
+struct Solved {
+    prediction: Prediction,
+    /// 1 − b·L⁻¹1, b = L⁻¹(α r(x)): the point's share of the trend's uncertainty.
+    trend: f64,
+    /// b · the `against` vector, when one was given.
+    against: f64,
+}
+
+/// Workspace of a block prediction: the points scaled by the kernel's factors,
+/// dimension-major (d × m, what [`correlations_along`] takes), and their solved
+/// correlations b_j = L⁻¹(α r(x_j)), observation-major (n × m).
+struct Block {
+    points: Vec<f64>,
+    b: Vec<f64>,
+    m: usize,
+    solved: Vec<Solved>,
+}
+
+impl Block {
+    fn new(gp: &Gp, points: usize) -> Block {
+        let m = points.clamp(1, BLOCK);
+        Block {
+            points: vec![0.0; m * gp.d],
+            b: vec![0.0; m * gp.n],
+            m,
+            solved: Vec::with_capacity(m),
+        }
     }
 
-    fn predict_with(&self, x: &[f64], a: &mut [f64]) -> Prediction {
-        let n = self.n;
-        assert_eq!(a.len(), n);
-        let alpha = self.hyper.alpha;
-        let weighted = self.correlations(x, |i, r| a[i] = alpha * r);
-        dense::forward_solve(&self.l, n, a);
-        let aa: f64 = a.iter().map(|v| v * v).sum();
-        let trend: f64 = 1.0
-            - a.iter()
-                .zip(&self.linv_one)
-                .map(|(p, q)| p * q)
-                .sum::<f64>();
-        let var = self.v * (self.hyper.alpha - aa + trend * trend / self.one_minv_one);
-        Prediction {
-            mean: self.mean_from(x, weighted),
-            sd: self.y_sd * var.max(0.0).sqrt(),
+    /// Column `j` of the solved correlations: b_j.
+    fn column(&self, j: usize) -> Vec<f64> {
+        self.b.chunks_exact(self.m).map(|row| row[j]).collect()
+    }
+
+    /// Predicts the (at most `BLOCK`) points `xs`; with `against`, also each b_j · it.
+    fn solve(&mut self, gp: &Gp, xs: &[Vec<f64>], against: Option<&[f64]>) {
+        solve_block(self, gp, xs, against);
+    }
+}
+
+dense::wide_fn! {
+    /// [`Block::solve`]'s body, built for the machine's widest vectors.
+    fn solve_block(block: &mut Block, gp: &Gp, xs: &[Vec<f64>], against: Option<&[f64]>) {
+        block.solve_portable(gp, xs, against)
+    }
+}
+
+impl Block {
+    #[inline(always)]
+    fn solve_portable(&mut self, gp: &Gp, xs: &[Vec<f64>], against: Option<&[f64]>) {
+        let (n, d, m) = (gp.n, gp.d, xs.len());
+        assert!(m <= self.m, "a block holds at most {} points", self.m);
+        let alpha = gp.hyper.alpha;
+        // The points scaled, dimension-major (m values of coordinate 0, then of 1, …).
+        let points = &mut self.points[..m * d];
+        for (j, x) in xs.iter().enumerate() {
+            let mut scaled = [0.0f64; DIM_MAX];
+            for (k, v) in gp.scale_into(x, &mut scaled).iter().enumerate() {
+                points[k * m + j] = *v;
+            }
+        }
+        let b = &mut self.b[..n * m];
+        // α r(x_j) for every observation i (row i), and the mean's weighted sums.
+        let mut weighted = vec![0.0; m];
+        for ((xi, wi), row) in gp.xs.chunks_exact(d).zip(&gp.w).zip(b.chunks_exact_mut(m)) {
+            correlations_along(gp.kernel, points, xi, row);
+            for (v, acc) in row.iter_mut().zip(&mut weighted) {
+                *acc += *v * wi;
+                *v *= alpha;
+            }
+        }
+        // L B = (α r(x_j))_j, forward, row by row along the block; with the sums the
+        // variance needs as each row is done.
+        let mut squares = vec![0.0; m];
+        let mut ones = vec![0.0; m];
+        let mut dots = vec![0.0; m];
+        for i in 0..n {
+            let (done, rest) = b.split_at_mut(i * m);
+            let row = &mut rest[..m];
+            for (lik, prev) in gp.l[i * n..i * n + i].iter().zip(done.chunks_exact(m)) {
+                for (v, p) in row.iter_mut().zip(prev) {
+                    *v -= lik * p;
+                }
+            }
+            let diag = gp.l[i * n + i];
+            let one = gp.linv_one[i];
+            let other = against.map_or(0.0, |a| a[i]);
+            for j in 0..m {
+                row[j] /= diag;
+                squares[j] += row[j] * row[j];
+                ones[j] += row[j] * one;
+                dots[j] += row[j] * other;
+            }
+        }
+        self.solved.clear();
+        for (j, x) in xs.iter().enumerate() {
+            let trend = 1.0 - ones[j];
+            let var = gp.v * (alpha - squares[j] + trend * trend / gp.one_minv_one);
+            self.solved.push(Solved {
+                prediction: Prediction {
+                    mean: gp.mean_from(x, weighted[j]),
+                    sd: gp.y_sd * var.max(0.0).sqrt(),
+                },
+                trend,
+                against: dots[j],
+            });
         }
     }
 }

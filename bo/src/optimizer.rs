@@ -11,7 +11,7 @@ use engram_events::{Direction, Evaluation, InfillKind, Phase, TrialEvaluated};
 use super::acquisition::{Acquisition, Criterion};
 use super::cmaes;
 use super::config::{BatchStrategy, BoConfig, Recommend};
-use super::gp::{Gp, GpError, GpSettings};
+use super::gp::{Gp, GpError};
 use super::lhs::maximin_lhs;
 use super::prior::{data_weight, fit_source, PriorMean};
 use super::rng::{Purpose, Rng};
@@ -340,11 +340,7 @@ impl Optimizer {
                 }
             }
         };
-        let settings = GpSettings {
-            kernel,
-            select_kernel: false,
-            ..self.config.gp.clone()
-        };
+        let settings = self.config.gp.with_kernel(kernel);
         let gp = Gp::refine(&kx, &ky, &settings, &hyper, schedule.refine_iters)?;
         Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp))
     }
@@ -503,17 +499,12 @@ impl Optimizer {
                         };
                         let d = self.config.dim;
                         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 1);
-                        let settings = crate::cmaes::CmaesSettings {
-                            sigma0: 0.05,
-                            restarts: 0,
-                            ..crate::cmaes::CmaesSettings::default()
-                        };
                         let found = cmaes::minimize_from(
                             &mut risk,
                             &[x[i].clone()],
                             &vec![0.0; d],
                             &vec![1.0; d],
-                            &settings,
+                            &cmaes::CmaesSettings::local_search(),
                             &mut rng,
                         );
                         let at_best = means[i].mean + sd_weight * means[i].sd;
@@ -640,11 +631,7 @@ impl Optimizer {
                 x.push(p.clone());
                 y.push(lie);
             }
-            let settings = GpSettings {
-                kernel: gp.kernel(),
-                select_kernel: false,
-                ..self.config.gp.clone()
-            };
+            let settings = self.config.gp.with_kernel(gp.kernel());
             gp = Gp::conditioned(&x, &y, &settings, gp.hyper().clone())?;
             gp = gp.with_prior_mean(prior.clone());
         }

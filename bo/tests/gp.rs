@@ -1,6 +1,6 @@
 //! The Gaussian process against closed forms and finite differences.
 
-use engram_bo::gp::{log_likelihood_with, profile_log_likelihood, Gp, GpSettings, Hyper, Variance};
+use engram_bo::gp::{log_likelihood_with, Gp, GpSettings, Hyper, Variance};
 use engram_bo::rng::Rng;
 use engram_events::KernelKind;
 
@@ -173,9 +173,8 @@ fn mle_finds_short_length_scales_for_relevant_inputs_and_the_noise_level() {
         theta: vec![(0.01f64 * 2.0).sqrt(); 3],
         alpha: 0.9,
     };
-    let at_centre = profile_log_likelihood(&x, &y, KernelKind::Matern32, &centre)
-        .unwrap()
-        .0;
+    let settings = GpSettings::default().with_kernel(KernelKind::Matern32);
+    let at_centre = log_likelihood_with(&x, &y, &settings, &centre).unwrap().0;
     assert!(gp.log_likelihood() > at_centre);
 }
 
