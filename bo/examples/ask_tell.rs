@@ -8,7 +8,7 @@
 //! `paper` (the paper's engine, `--paper-compat`), `eqi`, `ei`, `nei`, `cb` (criteria),
 //! `kappa=K`, `rec=evaluated|box|boxW` (the recommendation: evaluated points, or the box
 //! minimiser of mean + W sd), `warp=yj|none` (output warping), `variance=unit`
-//! (signal variance fixed instead of profiled), `prior=flat|dim`
+//! (signal variance fixed instead of profiled), `prior=flat|dim|dimlog`
 //! (ML or MAP fit), `screen=N` (random candidates screened for the criterion's maximiser's
 //! starts), `restarts=N`, `evals=N` (CMA-ES), `theta_max=V`, `kernel=m52|se`, `beta=B`,
 //! `refit=every`, `growth=G`, `refine=N`, `local_max=N` (model schedule). With `paper`,
@@ -70,6 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "cb" => builder = builder.infill(InfillKind::ConfidenceBound),
             "prior" if value == "flat" => gp.prior = HyperPrior::Flat,
             "prior" if value == "dim" => gp.prior = HyperPrior::DimensionScaled,
+            "prior" if value == "dimlog" => gp.prior = HyperPrior::DimensionScaledLogShare,
             "variance" if value == "unit" => gp.variance = Variance::UnitSignal,
             "kernel" if value == "select" => gp.select_kernel = true,
             "screen" => cmaes.screen = value.parse()?,

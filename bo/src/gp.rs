@@ -96,6 +96,11 @@ pub enum HyperPrior {
     /// standardised outputs; with the variance profiled out the share is its analogue).
     /// Keeps high-dimensional models simple unless the data insist.
     DimensionScaled,
+    /// [`HyperPrior::DimensionScaled`] with the noise share's log-normal taken as a
+    /// density over ln(1 − α) (no 1/(1 − α) factor): the MAP fit is then not rewarded
+    /// for a vanishing noise share, the way out that lets short length-scales explain
+    /// noise (measured on Ackley-5, README "Optimiser"). Not the default.
+    DimensionScaledLogShare,
 }
 
 impl HyperPrior {
@@ -105,7 +110,7 @@ impl HyperPrior {
     fn start(self, d: usize, settings: &GpSettings) -> Option<Hyper> {
         match self {
             HyperPrior::Flat => None,
-            HyperPrior::DimensionScaled => {
+            HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
                 let theta = (std::f64::consts::SQRT_2 + 0.5 * (d as f64).ln())
                     .exp()
                     .clamp(settings.theta_min, 0.9 * settings.theta_max);
@@ -122,7 +127,7 @@ impl HyperPrior {
     fn log_density(self, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
         match self {
             HyperPrior::Flat => (0.0, vec![0.0; hyper.theta.len()], 0.0),
-            HyperPrior::DimensionScaled => {
+            HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
                 let d = hyper.theta.len() as f64;
                 let (loc, var) = (std::f64::consts::SQRT_2 + 0.5 * d.ln(), 3.0);
                 let mut lp = 0.0;
@@ -135,8 +140,13 @@ impl HyperPrior {
                 let share = (1.0 - hyper.alpha).max(1e-300);
                 let (n_loc, n_var) = (-4.0, 1.0);
                 let z = share.ln() - n_loc;
-                lp += -z * z / (2.0 * n_var) - share.ln();
-                let g_alpha = (z / n_var + 1.0) / share;
+                let jacobian = if self == HyperPrior::DimensionScaled {
+                    1.0
+                } else {
+                    0.0
+                };
+                lp += -z * z / (2.0 * n_var) - jacobian * share.ln();
+                let g_alpha = (z / n_var + jacobian) / share;
                 (lp, g, g_alpha)
             }
         }
@@ -952,5 +962,50 @@ impl Block {
                 against: dots[j],
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prior_gradients_match_finite_differences() {
+        let hyper = Hyper {
+            theta: vec![0.07, 0.6, 1.9],
+            alpha: 0.83,
+        };
+        for prior in [
+            HyperPrior::DimensionScaled,
+            HyperPrior::DimensionScaledLogShare,
+        ] {
+            let (_, g_theta, g_alpha) = prior.log_density(&hyper);
+            let at = |h: &Hyper| prior.log_density(h).0;
+            for (k, g) in g_theta.iter().enumerate() {
+                let step = 1e-6 * hyper.theta[k];
+                let (mut up, mut down) = (hyper.clone(), hyper.clone());
+                up.theta[k] += step;
+                down.theta[k] -= step;
+                let fd = (at(&up) - at(&down)) / (2.0 * step);
+                assert!((fd - g).abs() < 1e-5 * (1.0 + fd.abs()), "{prior:?} θ{k}");
+            }
+            let (mut up, mut down) = (hyper.clone(), hyper.clone());
+            up.alpha += 1e-7;
+            down.alpha -= 1e-7;
+            let fd = (at(&up) - at(&down)) / 2e-7;
+            assert!(
+                (fd - g_alpha).abs() < 1e-4 * (1.0 + fd.abs()),
+                "{prior:?} α: {fd} vs {g_alpha}"
+            );
+        }
+        // Only the Jacobian differs: the log-share form rewards a small share less.
+        let small = Hyper {
+            alpha: 0.999,
+            ..hyper.clone()
+        };
+        let gain = |p: HyperPrior| p.log_density(&small).0 - p.log_density(&hyper).0;
+        assert!(
+            gain(HyperPrior::DimensionScaled) > gain(HyperPrior::DimensionScaledLogShare) + 1.0
+        );
     }
 }
