@@ -4,6 +4,13 @@ use engram_bo::gp::{log_likelihood_with, Gp, GpSettings, Hyper, Variance};
 use engram_bo::rng::Rng;
 use engram_events::KernelKind;
 
+/// `n` points drawn uniformly in the unit cube of dimension `d`.
+fn uniform_points(rng: &mut Rng, n: usize, d: usize) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|_| (0..d).map(|_| rng.uniform()).collect())
+        .collect()
+}
+
 fn matern32(h: f64, theta: f64) -> f64 {
     let r = 3f64.sqrt() * h / theta;
     (1.0 + r) * (-r).exp()
@@ -101,9 +108,7 @@ fn a_noise_free_model_interpolates() {
 #[test]
 fn likelihood_gradient_matches_finite_differences() {
     let mut rng = Rng::new(3);
-    let x: Vec<Vec<f64>> = (0..15)
-        .map(|_| (0..3).map(|_| rng.uniform()).collect())
-        .collect();
+    let x = uniform_points(&mut rng, 15, 3);
     let y: Vec<f64> = x
         .iter()
         .map(|p| (4.0 * p[0]).cos() + p[1] * p[2] + 0.1 * rng.normal())
@@ -151,9 +156,7 @@ fn likelihood_gradient_matches_finite_differences() {
 #[test]
 fn mle_finds_short_length_scales_for_relevant_inputs_and_the_noise_level() {
     let mut rng = Rng::new(11);
-    let x: Vec<Vec<f64>> = (0..60)
-        .map(|_| (0..3).map(|_| rng.uniform()).collect())
-        .collect();
+    let x = uniform_points(&mut rng, 60, 3);
     // Depends strongly on x0, weakly on x1, not at all on x2; noise sd 0.05.
     let y: Vec<f64> = x
         .iter()
@@ -206,9 +209,7 @@ fn the_covariance_against_a_reference_is_the_posterior_covariance() {
     // At the reference itself it is the posterior variance; between two far points of
     // a short-length-scale model it vanishes; and it is symmetric.
     let mut rng = Rng::new(5);
-    let x: Vec<Vec<f64>> = (0..20)
-        .map(|_| (0..2).map(|_| rng.uniform()).collect())
-        .collect();
+    let x = uniform_points(&mut rng, 20, 2);
     let y: Vec<f64> = x.iter().map(|p| (5.0 * p[0]).sin() + p[1]).collect();
     let gp = Gp::with_hyper(
         &x,
@@ -239,9 +240,7 @@ fn the_covariance_against_a_reference_is_the_posterior_covariance() {
 fn noisy_ei_never_asks_again_at_the_incumbent() {
     use engram_bo::acquisition::{Acquisition, Criterion};
     let mut rng = Rng::new(8);
-    let x: Vec<Vec<f64>> = (0..15)
-        .map(|_| (0..2).map(|_| rng.uniform()).collect())
-        .collect();
+    let x = uniform_points(&mut rng, 15, 2);
     let y: Vec<f64> = x
         .iter()
         .map(|p| (p[0] - 0.4).powi(2) + (p[1] - 0.6).powi(2) + 0.05 * rng.normal())
