@@ -581,6 +581,10 @@ def main():
     rows = [r for r in rows if r.get("regret") is not None]
     if results.endswith(".gz") and not args.table:
         sys.exit("a .gz store is read-only: use --table, or decompress it to add runs")
+    if args.table and args.paired_against and os.path.realpath(sys.prefix) != os.path.realpath(VENV):
+        # The paired table's Wilcoxon test is scipy's: run it from the bench venv.
+        python = ensure_venv()
+        os.execv(python, [python, *sys.argv])
     if not args.table:
         if any(m.startswith("engram") for m in methods) and not args.engram_exe:
             subprocess.run(["cargo", "build", "-q", "--release", "-p", "engram-bo", "--example", "ask_tell"],

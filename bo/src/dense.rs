@@ -1,7 +1,8 @@
 //! Small dense symmetric-positive-definite kernels on row-major `Vec<f64>`: Cholesky,
 //! triangular solves, and the inverse from the factor. Written out because the GP's
 //! likelihood calls them hundreds of times per proposal on 20–100-point matrices, where
-//! contiguous dot products beat a general-purpose library (measured: ~4× on n = 80).
+//! short register-blocked sums along contiguous rows beat a general-purpose library
+//! (measured: ~4× on n = 80 with plain dot products, 2–3× more with the blocking).
 
 /// Defines a function twice, the body compiled once for the baseline x86-64 and once
 /// for AVX2, and picks the build at run time. Worth it for the triangular loops here and
@@ -33,7 +34,7 @@ pub(crate) use wide_fn;
 
 /// Dot product of two equal-length slices (four interleaved partial sums, then the
 /// tail: the same order whatever the machine's vector width).
-#[inline]
+#[inline(always)]
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len(), "dot of slices of different lengths");
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
@@ -52,27 +53,83 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
+/// Adds Σ_k c_k · row_k to `acc`, term by term in the iterator's order, lane by lane:
+/// each lane sees the same multiplies and adds in the same order whatever `W` and the
+/// vector width, so results do not depend on how a row is cut into chunks. The shared
+/// inner loop of the triangular kernels: the accumulators stay in registers across the
+/// terms, one load per term and lane group, instead of a load and store per term.
+#[inline(always)]
+pub(crate) fn accumulate<'a, const W: usize>(
+    acc: &mut [f64; W],
+    terms: impl Iterator<Item = (f64, &'a [f64])>,
+) {
+    for (c, row) in terms {
+        let row: &[f64; W] = row[..W].try_into().expect("a term row holds W values");
+        for q in 0..W {
+            acc[q] += c * row[q];
+        }
+    }
+}
+
+/// Calls `$chunk::<W>(args…, j)` over `start..end` cut into chunks of W = 8, then one of
+/// 4, then single values: how each kernel here walks a row with [`accumulate`] (a
+/// generic chunk function per kernel, so the accumulators are fixed-size arrays).
+macro_rules! for_chunks {
+    ($start:expr, $end:expr, $chunk:ident($($arg:expr),*)) => {{
+        let (mut j, end) = ($start, $end);
+        while j + 8 <= end {
+            $chunk::<8>($($arg,)* j);
+            j += 8;
+        }
+        if j + 4 <= end {
+            $chunk::<4>($($arg,)* j);
+            j += 4;
+        }
+        while j < end {
+            $chunk::<1>($($arg,)* j);
+            j += 1;
+        }
+    }};
+}
+pub(crate) use for_chunks;
+
 wide_fn! {
     /// Replaces the lower triangle of the symmetric `n`×`n` matrix `m` by its Cholesky factor
     /// L (M = L Lᵀ); the strict upper triangle is zeroed. `false` if M is not positive
     /// definite.
     pub fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
-        for j in 0..n {
-            let (done, rest) = m.split_at_mut(j * n);
-            let row_j = &mut rest[..n];
-            // Row j below the diagonal: L[j][k] for k < j.
-            for k in 0..j {
-                let row_k = &done[k * n..k * n + k];
-                let s = row_j[k] - dot(&row_j[..k], row_k);
-                row_j[k] = s / done[k * n + k];
+        /// R[i, j..j+W] − Σ_{k<i} R[k, i] R[k, j..j+W], R = Lᵀ (upper, the rows above).
+        #[inline(always)]
+        fn chunk<const W: usize>(row: &mut [f64], above: &[f64], n: usize, i: usize, j: usize) {
+            let mut acc: [f64; W] = row[j..j + W].try_into().expect("W values");
+            accumulate(&mut acc, above.chunks_exact(n).map(|r| (-r[i], &r[j..])));
+            row[j..j + W].copy_from_slice(&acc);
+        }
+        // Computed as R = Lᵀ in the upper triangle, a row at a time from the rows above
+        // it, so that the sums run along contiguous rows.
+        for i in 0..n {
+            for j in (i + 1)..n {
+                m[i * n + j] = m[j * n + i];
             }
-            let d = row_j[j] - dot(&row_j[..j], &row_j[..j]);
+        }
+        for i in 0..n {
+            let (done, rest) = m.split_at_mut(i * n);
+            let row = &mut rest[..n];
+            for_chunks!(i, n, chunk(row, done, n, i));
+            let d = row[i];
             if !(d > 0.0 && d.is_finite()) {
                 return false;
             }
-            row_j[j] = d.sqrt();
-            for v in &mut row_j[j + 1..] {
-                *v = 0.0;
+            let r = d.sqrt();
+            row[i] = r;
+            for v in &mut row[i + 1..] {
+                *v /= r;
+            }
+        }
+        for i in 0..n {
+            for j in (i + 1)..n {
+                m[j * n + i] = m[i * n + j];
+                m[i * n + j] = 0.0;
             }
         }
         true
@@ -103,26 +160,43 @@ pub fn backward_solve(l: &[f64], n: usize, b: &mut [f64]) {
 wide_fn! {
     /// M⁻¹ (full, row-major) from the Cholesky factor L of M.
     pub fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
-        // U = L⁻ᵀ is upper triangular; row i of U is column i of L⁻¹.
-        // Compute L⁻¹ column by column into the rows of `u`.
-        let mut u = vec![0.0; n * n];
-        let mut col = vec![0.0; n];
-        for c in 0..n {
-            col.iter_mut().for_each(|v| *v = 0.0);
-            col[c] = 1.0 / l[c * n + c];
-            for i in (c + 1)..n {
-                let s = dot(&l[i * n + c..i * n + i], &col[c..i]);
-                col[i] = -s / l[i * n + i];
-            }
-            u[c * n..(c + 1) * n].copy_from_slice(&col);
+        /// Σ_{j ≤ k < i} L[i, k] X[k, j..j+W] (X lower: its zeros above the diagonal
+        /// add nothing).
+        #[inline(always)]
+        fn lower<const W: usize>(row: &mut [f64], x: &[f64], l: &[f64], n: usize, i: usize, j: usize) {
+            let mut acc = [0.0; W];
+            let terms = l[i * n + j..i * n + i].iter().zip(x[j * n..].chunks_exact(n));
+            accumulate(&mut acc, terms.map(|(c, r)| (*c, &r[j..])));
+            row[j..j + W].copy_from_slice(&acc);
         }
-        // M⁻¹ = L⁻ᵀ L⁻¹: (M⁻¹)_ij = Σ_{k ≥ max(i,j)} U[i][k] U[j][k].
-        let mut inv = vec![0.0; n * n];
+        /// Σ_{k ≥ i} X[k, i] X[k, j..j+W], j + W ≤ i + 1.
+        #[inline(always)]
+        fn product<const W: usize>(row: &mut [f64], x: &[f64], n: usize, i: usize, j: usize) {
+            let mut acc = [0.0; W];
+            accumulate(&mut acc, x[i * n..].chunks_exact(n).map(|r| (r[i], &r[j..])));
+            row[j..j + W].copy_from_slice(&acc);
+        }
+        // X = L⁻¹ (lower), a row at a time from the rows above:
+        // X[i, ..i] = −(Σ_{k<i} L[i, k] X[k, ..i]) / L[i, i], X[i, i] = 1 / L[i, i].
+        let mut x = vec![0.0; n * n];
         for i in 0..n {
-            for j in i..n {
-                let v = dot(&u[i * n + j..(i + 1) * n], &u[j * n + j..(j + 1) * n]);
-                inv[i * n + j] = v;
-                inv[j * n + i] = v;
+            let (done, rest) = x.split_at_mut(i * n);
+            let row = &mut rest[..n];
+            for_chunks!(0, i, lower(row, done, l, n, i));
+            let diag = l[i * n + i];
+            for v in &mut row[..i] {
+                *v = -*v / diag;
+            }
+            row[i] = 1.0 / diag;
+        }
+        // M⁻¹ = Xᵀ X: (M⁻¹)[i, j] = Σ_{k ≥ i} X[k, i] X[k, j] for j ≤ i, then mirrored.
+        let mut inv = vec![0.0; n * n];
+        for (i, row) in inv.chunks_exact_mut(n).enumerate() {
+            for_chunks!(0, i + 1, product(row, &x, n, i));
+        }
+        for i in 0..n {
+            for j in (i + 1)..n {
+                inv[i * n + j] = inv[j * n + i];
             }
         }
         inv
@@ -146,7 +220,7 @@ mod tests {
 
     #[test]
     fn factor_solve_and_inverse_agree_with_the_matrix() {
-        for n in [1, 2, 5, 17] {
+        for n in [1, 2, 5, 13, 17, 30] {
             let m = spd(n);
             let mut l = m.clone();
             assert!(cholesky_in_place(&mut l, n));

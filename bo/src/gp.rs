@@ -10,7 +10,7 @@
 use engram_events::KernelKind;
 
 use super::dense;
-use super::kernel::{correlation, correlation_between, correlations_along, dlog_factor, scales};
+use super::kernel::{self, correlation_between, correlations_along, scales};
 use super::lbfgs;
 use super::prior::PriorMean;
 use super::rng::Rng;
@@ -238,28 +238,25 @@ pub struct Gp {
     prior: Option<Arc<PriorMean>>,
 }
 
-/// Per-pair absolute coordinate differences, pair-major (i < j).
+/// Per-pair absolute coordinate differences of the pairs i < j (in that order),
+/// dimension-major: every pair's difference in dimension 0, then in 1, … (what
+/// [`kernel::correlations_of_pairs`] takes).
 struct Pairs {
     n: usize,
-    d: usize,
     h: Vec<f64>,
 }
 
 impl Pairs {
     fn new(x: &[f64], n: usize, d: usize) -> Pairs {
         let mut h = Vec::with_capacity(n * (n - 1) / 2 * d);
-        for i in 0..n {
-            for j in (i + 1)..n {
-                for k in 0..d {
+        for k in 0..d {
+            for i in 0..n {
+                for j in (i + 1)..n {
                     h.push((x[i * d + k] - x[j * d + k]).abs());
                 }
             }
         }
-        Pairs { n, d, h }
-    }
-
-    fn pair(&self, p: usize) -> &[f64] {
-        &self.h[p * self.d..(p + 1) * self.d]
+        Pairs { n, h }
     }
 }
 
@@ -286,9 +283,8 @@ fn factor(
 ) -> Option<Factored> {
     let n = pairs.n;
     let scale = scales(kernel, &hyper.theta);
-    let r: Vec<f64> = (0..n * (n - 1) / 2)
-        .map(|p| correlation(kernel, pairs.pair(p), &scale))
-        .collect();
+    let mut r = vec![0.0; n * (n - 1) / 2];
+    kernel::correlations_of_pairs(kernel, &pairs.h, &scale, &mut r);
     let mut m = vec![0.0; n * n];
     let mut l = Vec::new();
     for jitter in [0.0, 1e-10, 1e-8, 1e-6, 1e-4] {
@@ -359,22 +355,17 @@ fn likelihood_and_gradient(
     let f = factor(pairs, y, kernel, variance, hyper)?;
     let n = pairs.n;
     let minv = dense::inverse_from_cholesky(&f.l, n);
-    let mut g_theta = vec![0.0; pairs.d];
     let mut g_alpha = 0.0;
     let scale = scales(kernel, &hyper.theta);
-    let mut p = 0;
+    let mut qr = Vec::with_capacity(f.r.len());
     for i in 0..n {
-        for j in (i + 1)..n {
+        for (j, r) in ((i + 1)..n).zip(&f.r[qr.len()..]) {
             let q = f.w[i] * f.w[j] / f.v - minv[i * n + j];
-            let qr = q * f.r[p];
-            g_alpha += qr;
-            let h = pairs.pair(p);
-            for ((g, hk), sk) in g_theta.iter_mut().zip(h).zip(&scale) {
-                *g += qr * dlog_factor(kernel, hk * sk);
-            }
-            p += 1;
+            qr.push(q * r);
+            g_alpha += q * r;
         }
     }
+    let mut g_theta = kernel::weighted_dlog_sums(kernel, &pairs.h, &scale, &qr);
     for (g, t) in g_theta.iter_mut().zip(&hyper.theta) {
         *g *= hyper.alpha / t;
     }
@@ -902,6 +893,16 @@ dense::wide_fn! {
     }
 }
 
+/// Row i of the block's forward solve on columns `j..j + W`, before the division by
+/// L[i, i]: (α r)[i, j..] − Σ_{k<i} L[i, k] B[k, j..], in k's order.
+#[inline(always)]
+fn solve_chunk<const W: usize>(row: &mut [f64], done: &[f64], l_row: &[f64], m: usize, j: usize) {
+    let mut acc: [f64; W] = row[j..j + W].try_into().expect("W values");
+    let terms = l_row.iter().zip(done.chunks_exact(m));
+    dense::accumulate(&mut acc, terms.map(|(c, r)| (-c, &r[j..])));
+    row[j..j + W].copy_from_slice(&acc);
+}
+
 impl Block {
     #[inline(always)]
     fn solve_portable(&mut self, gp: &Gp, xs: &[Vec<f64>], against: Option<&[f64]>) {
@@ -934,11 +935,7 @@ impl Block {
         for i in 0..n {
             let (done, rest) = b.split_at_mut(i * m);
             let row = &mut rest[..m];
-            for (lik, prev) in gp.l[i * n..i * n + i].iter().zip(done.chunks_exact(m)) {
-                for (v, p) in row.iter_mut().zip(prev) {
-                    *v -= lik * p;
-                }
-            }
+            dense::for_chunks!(0, m, solve_chunk(row, done, &gp.l[i * n..i * n + i], m));
             let diag = gp.l[i * n + i];
             let one = gp.linv_one[i];
             let other = against.map_or(0.0, |a| a[i]);

@@ -21,6 +21,54 @@ pub fn scales(kind: KernelKind, theta: &[f64]) -> Vec<f64> {
     theta.iter().map(|t| c / t).collect()
 }
 
+/// e^(−s) for s ≥ 0 (0 past the smallest normal number, NaN → 0), within about one
+/// unit in the last place of the correctly rounded value. The kernels' own exponential:
+/// branch-free, so the block prediction's loop over points vectorises (libm's `exp` is a
+/// call per point, a tenth of a proposal's work), and the same arithmetic on every
+/// machine (libm's result may differ by an ulp between library versions).
+#[inline(always)]
+pub fn exp_neg(s: f64) -> f64 {
+    // e^(−s) = 2^k e^r, k = round(−s / ln 2), |r| ≤ ln 2 / 2; ln 2 in two parts (its
+    // high part has 32 significant bits, so k · LN2_HI is exact for |k| < 2^21).
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    // Adding 1.5 · 2^52 rounds to an integer (to nearest, ties to even) and leaves it in
+    // the low bits of the sum's mantissa.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    // 1/j! for j = 13 … 2 (Horner's order): the Taylor series' truncation error at
+    // |r| = ln 2 / 2 is below 10⁻¹⁷.
+    const INV_FACTORIAL: [f64; 12] = [
+        1.0 / 6_227_020_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+    ];
+    let shifted = -s * LOG2E + ROUND;
+    let k = shifted - ROUND;
+    let r = (-s - k * LN2_HI) - k * LN2_LO;
+    let mut p = INV_FACTORIAL[0];
+    for c in &INV_FACTORIAL[1..] {
+        p = p * r + c;
+    }
+    let e = (p * r + 1.0) * r + 1.0;
+    // 2^k from k's bits: the low 12 bits of k + 1023 form the exponent field.
+    let two_k = f64::from_bits(shifted.to_bits().wrapping_add(1023) << 52);
+    if s < 708.0 {
+        e * two_k
+    } else {
+        0.0
+    }
+}
+
 /// Correlation of two points whose coordinates were both multiplied by [`scales`].
 #[inline]
 pub fn correlation_between(kind: KernelKind, a: &[f64], b: &[f64]) -> f64 {
@@ -44,7 +92,7 @@ fn correlation_of(kind: KernelKind, r: impl Iterator<Item = f64>) -> f64 {
                 poly *= 1.0 + r;
                 sum += r;
             }
-            poly * (-sum).exp()
+            poly * exp_neg(sum)
         }
         KernelKind::Matern52 => {
             let (mut poly, mut sum) = (1.0, 0.0);
@@ -52,9 +100,9 @@ fn correlation_of(kind: KernelKind, r: impl Iterator<Item = f64>) -> f64 {
                 poly *= 1.0 + r + r * r / 3.0;
                 sum += r;
             }
-            poly * (-sum).exp()
+            poly * exp_neg(sum)
         }
-        KernelKind::SquaredExponential => (-0.5 * r.map(|r| r * r).sum::<f64>()).exp(),
+        KernelKind::SquaredExponential => exp_neg(0.5 * r.map(|r| r * r).sum::<f64>()),
     }
 }
 
@@ -66,7 +114,7 @@ pub const ALONG_MAX: usize = 64;
 /// of every point), all scaled by [`scales`], into `out`. The same values as
 /// [`correlation_between`] one by one, bit for bit (each point sees the same operations
 /// in the same order); computed along the points, so that the loops vectorise.
-#[inline]
+#[inline(always)]
 pub fn correlations_along(kind: KernelKind, points: &[f64], x: &[f64], out: &mut [f64]) {
     let m = out.len();
     assert!(
@@ -100,7 +148,7 @@ pub fn correlations_along(kind: KernelKind, points: &[f64], x: &[f64], out: &mut
                 }
             }
             for (poly, s) in out.iter_mut().zip(sum.iter()) {
-                *poly *= (-*s).exp();
+                *poly *= exp_neg(*s);
             }
         }
         KernelKind::SquaredExponential => {
@@ -111,15 +159,100 @@ pub fn correlations_along(kind: KernelKind, points: &[f64], x: &[f64], out: &mut
                 }
             }
             for (c, s) in out.iter_mut().zip(sum.iter()) {
-                *c = (-0.5 * *s).exp();
+                *c = exp_neg(0.5 * *s);
             }
         }
     }
 }
 
+crate::dense::wide_fn! {
+    /// Correlations of many pairs from their unscaled per-dimension distances `h`,
+    /// stored dimension-major (the k-th run of `out.len()` values: every pair's distance
+    /// in dimension k), under the factors `scale` of [`scales`], into `out`. The same
+    /// values as [`correlation`] pair by pair, bit for bit (each pair sees the same
+    /// operations in the same order); computed along the pairs, so that the loops
+    /// vectorise: the likelihood's correlation matrix.
+    pub fn correlations_of_pairs(kind: KernelKind, h: &[f64], scale: &[f64], out: &mut [f64]) {
+        let np = out.len();
+        assert_eq!(h.len(), np * scale.len(), "distances are not {np} × {}", scale.len());
+        if np == 0 {
+            return;
+        }
+        let mut sum = vec![0.0; np];
+        match kind {
+            KernelKind::Matern32 | KernelKind::Matern52 => {
+                out.fill(1.0);
+                let five_halves = kind == KernelKind::Matern52;
+                for (row, sk) in h.chunks_exact(np).zip(scale) {
+                    for ((poly, acc), hv) in out.iter_mut().zip(&mut sum).zip(row) {
+                        let r = hv * sk;
+                        *poly *= if five_halves {
+                            1.0 + r + r * r / 3.0
+                        } else {
+                            1.0 + r
+                        };
+                        *acc += r;
+                    }
+                }
+                for (poly, acc) in out.iter_mut().zip(&sum) {
+                    *poly *= exp_neg(*acc);
+                }
+            }
+            KernelKind::SquaredExponential => {
+                for (row, sk) in h.chunks_exact(np).zip(scale) {
+                    for (acc, hv) in sum.iter_mut().zip(row) {
+                        let r = hv * sk;
+                        *acc += r * r;
+                    }
+                }
+                for (c, acc) in out.iter_mut().zip(&sum) {
+                    *c = exp_neg(0.5 * *acc);
+                }
+            }
+        }
+    }
+}
+
+crate::dense::wide_fn! {
+    /// Σ_p weights[p] · [`dlog_factor`](h_kp · s_k) for each dimension k, the distances
+    /// `h` dimension-major as in [`correlations_of_pairs`]: the kernel's part of the
+    /// likelihood's gradient in θ (summed in [`crate::dense::dot`]'s fixed order).
+    pub fn weighted_dlog_sums(kind: KernelKind, h: &[f64], scale: &[f64], weights: &[f64]) -> Vec<f64> {
+        let np = weights.len();
+        assert_eq!(h.len(), np * scale.len(), "distances are not {np} × {}", scale.len());
+        if np == 0 {
+            return vec![0.0; scale.len()];
+        }
+        let mut factors = vec![0.0; np];
+        let mut sums = Vec::with_capacity(scale.len());
+        for (row, sk) in h.chunks_exact(np).zip(scale) {
+            // One loop per kernel, so that each vectorises without a branch inside.
+            match kind {
+                KernelKind::Matern32 => {
+                    for (f, hv) in factors.iter_mut().zip(row) {
+                        *f = dlog_factor(KernelKind::Matern32, hv * sk);
+                    }
+                }
+                KernelKind::Matern52 => {
+                    for (f, hv) in factors.iter_mut().zip(row) {
+                        *f = dlog_factor(KernelKind::Matern52, hv * sk);
+                    }
+                }
+                KernelKind::SquaredExponential => {
+                    for (f, hv) in factors.iter_mut().zip(row) {
+                        *f = dlog_factor(KernelKind::SquaredExponential, hv * sk);
+                    }
+                }
+            }
+            sums.push(crate::dense::dot(weights, &factors));
+        }
+        sums
+    }
+}
+
 /// θ ∂ln g/∂θ for one dimension at the scaled distance `r` = |x − x'| · s: the factor by
 /// which the correlation's derivative with respect to θ_k is `R · factor / θ_k`.
-#[inline]
+#[inline(always)]
 pub fn dlog_factor(kind: KernelKind, r: f64) -> f64 {
     match kind {
         KernelKind::Matern32 => r * r / (1.0 + r),
@@ -157,6 +290,28 @@ mod tests {
     }
 
     #[test]
+    fn the_kernels_exponential_is_within_an_ulp_of_libm() {
+        assert_eq!(exp_neg(0.0), 1.0);
+        assert_eq!(exp_neg(708.5), 0.0);
+        assert_eq!(exp_neg(f64::INFINITY), 0.0);
+        assert_eq!(exp_neg(f64::NAN), 0.0);
+        let mut rng = engram_rng::Rng::new(11);
+        let mut worst = 0.0f64;
+        for i in 0..200_000 {
+            // Uniform on [0, 1] and on [0, 707] (log-spread), and exact multiples of ln 2.
+            let s = match i % 3 {
+                0 => rng.uniform(),
+                1 => 707.0f64.powf(rng.uniform()) - 1.0,
+                _ => f64::from(i % 1000) * std::f64::consts::LN_2,
+            };
+            let (ours, libm) = (exp_neg(s), (-s).exp());
+            let ulp = f64::from_bits(libm.to_bits() + 1) - libm;
+            worst = worst.max((ours - libm).abs() / ulp);
+        }
+        assert!(worst <= 1.0, "{worst} ulp");
+    }
+
+    #[test]
     fn correlations_along_points_are_bit_identical_to_one_by_one() {
         let mut rng = engram_rng::Rng::new(7);
         let (m, d) = (13, 4);
@@ -177,6 +332,38 @@ mod tests {
                     c.to_bits(),
                     correlation_between(kind, p, &x).to_bits(),
                     "{kind:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn correlations_of_pairs_are_bit_identical_to_one_by_one() {
+        let mut rng = engram_rng::Rng::new(9);
+        let (np, d) = (37, 5);
+        let h: Vec<Vec<f64>> = (0..np)
+            .map(|_| (0..d).map(|_| 2.0 * rng.uniform()).collect())
+            .collect();
+        let theta: Vec<f64> = (0..d).map(|k| 0.05 + 0.4 * k as f64).collect();
+        let along: Vec<f64> = (0..d).flat_map(|k| h.iter().map(move |p| p[k])).collect();
+        let weights: Vec<f64> = (0..np).map(|_| rng.uniform() - 0.5).collect();
+        for kind in KINDS {
+            let s = scales(kind, &theta);
+            let mut out = vec![0.0; np];
+            correlations_of_pairs(kind, &along, &s, &mut out);
+            for (p, c) in h.iter().zip(&out) {
+                assert_eq!(c.to_bits(), correlation(kind, p, &s).to_bits(), "{kind:?}");
+            }
+            let sums = weighted_dlog_sums(kind, &along, &s, &weights);
+            for (k, got) in sums.iter().enumerate() {
+                let want: f64 = h
+                    .iter()
+                    .zip(&weights)
+                    .map(|(p, w)| w * dlog_factor(kind, p[k] * s[k]))
+                    .sum();
+                assert!(
+                    (got - want).abs() < 1e-12,
+                    "{kind:?} dim {k}: {got} vs {want}"
                 );
             }
         }
