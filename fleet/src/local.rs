@@ -47,6 +47,20 @@ pub fn free_port() -> u16 {
         .unwrap_or(0)
 }
 
+/// Whether a NATS server answers on `port` of 127.0.0.1: it greets every connection
+/// with an `INFO` line. A bare TCP connect is not proof: on Linux a connect to an
+/// unbound local port may pick that same port as its source and connect to itself.
+fn answers_nats(port: u16) -> bool {
+    let address = (std::net::Ipv4Addr::LOCALHOST, port).into();
+    let Ok(mut stream) = std::net::TcpStream::connect_timeout(&address, Duration::from_secs(1))
+    else {
+        return false;
+    };
+    let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
+    let mut greeting = [0u8; 4];
+    std::io::Read::read_exact(&mut stream, &mut greeting).is_ok() && &greeting == b"INFO"
+}
+
 impl NatsServer {
     /// Starts `binary` with `options` and waits until it accepts connections.
     pub fn start(binary: &Path, options: ServerOptions) -> Result<NatsServer, FleetError> {
@@ -97,7 +111,14 @@ impl NatsServer {
             .map_err(|e| FleetError::Io(format!("starting {}: {e}", self.binary.display())))?;
         self.child = Some(child);
         let deadline = Instant::now() + Duration::from_secs(10);
-        while std::net::TcpStream::connect(("127.0.0.1", o.port)).is_err() {
+        while !answers_nats(o.port) {
+            if let Some(Ok(Some(status))) = self.child.as_mut().map(Child::try_wait) {
+                self.child = None;
+                return Err(FleetError::Io(format!(
+                    "nats-server on port {} exited before it listened ({status}; port in use?)",
+                    o.port
+                )));
+            }
             if Instant::now() > deadline {
                 return Err(FleetError::Io(format!(
                     "nats-server on port {} did not start within 10 s",

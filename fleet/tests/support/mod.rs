@@ -63,17 +63,23 @@ pub fn nats_server() -> PathBuf {
     binary
 }
 
-/// One server on a free port, storing under `dir`.
+/// One server on a free port, storing under `dir`. A port found free can be taken
+/// before the server binds it (tests run side by side): then another port is tried.
 pub fn server(dir: &Path) -> NatsServer {
-    NatsServer::start(
-        &nats_server(),
-        ServerOptions {
+    let binary = nats_server();
+    let mut last = None;
+    for _ in 0..3 {
+        let options = ServerOptions {
             port: free_port(),
             store_dir: dir.join("nats"),
             cluster: None,
-        },
-    )
-    .expect("nats-server starts")
+        };
+        match NatsServer::start(&binary, options) {
+            Ok(server) => return server,
+            Err(e) => last = Some(e),
+        }
+    }
+    panic!("nats-server does not start: {last:?}")
 }
 
 /// The fleet config of cell `cell` on `url`.
