@@ -2,11 +2,14 @@
 //! triangular solves, and the inverse from the factor. Written out because the GP's
 //! likelihood calls them hundreds of times per proposal on 20–100-point matrices, where
 //! short register-blocked sums along contiguous rows beat a general-purpose library
-//! (measured: ~4× on n = 80 with plain dot products, 2–3× more with the blocking).
+//! (measured on n = 80: ~4× with plain dot products; the register blocking made the
+//! factor and the inverse a further 2–3× faster, 70 → 31 µs and 140 → 50 µs, in a
+//! one-off micro-benchmark).
 
 /// Defines a function twice, the body compiled once for the baseline x86-64 and once
-/// for AVX2, and picks the build at run time. Worth it for the triangular loops here and
-/// in the GP's block prediction, which then run at twice the width; and safe for
+/// for AVX2, and picks the build at run time. Worth it for the triangular loops here, the
+/// GP's block prediction and the kernel's loops over pairs, which then run at twice the
+/// width; and safe for
 /// reproducibility: a wider vector does the same IEEE operations per lane in the same
 /// order (Rust never fuses a multiply and an add, nor reorders a sum, on its own), so
 /// both builds give bit-identical results, by construction.
@@ -94,9 +97,9 @@ macro_rules! for_chunks {
 pub(crate) use for_chunks;
 
 wide_fn! {
-    /// Replaces the lower triangle of the symmetric `n`×`n` matrix `m` by its Cholesky factor
-    /// L (M = L Lᵀ); the strict upper triangle is zeroed. `false` if M is not positive
-    /// definite.
+    /// Replaces the lower triangle of the symmetric `n`×`n` matrix `m` (the only part
+    /// read) by its Cholesky factor L (M = L Lᵀ); the strict upper triangle is zeroed.
+    /// `false` if M is not positive definite, `m` then partly overwritten.
     pub fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
         /// R[i, j..j+W] − Σ_{k<i} R[k, i] R[k, j..j+W], R = Lᵀ (upper, the rows above).
         #[inline(always)]
@@ -160,6 +163,9 @@ pub fn backward_solve(l: &[f64], n: usize, b: &mut [f64]) {
 wide_fn! {
     /// M⁻¹ (full, row-major) from the Cholesky factor L of M.
     pub fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
+        if n == 0 {
+            return Vec::new();
+        }
         /// Σ_{j ≤ k < i} L[i, k] X[k, j..j+W] (X lower: its zeros above the diagonal
         /// add nothing).
         #[inline(always)]
@@ -220,7 +226,7 @@ mod tests {
 
     #[test]
     fn factor_solve_and_inverse_agree_with_the_matrix() {
-        for n in [1, 2, 5, 13, 17, 30] {
+        for n in [0, 1, 2, 5, 13, 17, 30] {
             let m = spd(n);
             let mut l = m.clone();
             assert!(cholesky_in_place(&mut l, n));
@@ -247,5 +253,79 @@ mod tests {
         }
         let mut not_pd = vec![1.0, 2.0, 2.0, 1.0];
         assert!(!cholesky_in_place(&mut not_pd, 2));
+        // Positive definite but for the last row: refused there, not before.
+        let n = 11;
+        let mut late = spd(n);
+        for k in 0..n - 1 {
+            late[(n - 1) * n + k] = 1.0;
+        }
+        assert!(!cholesky_in_place(&mut late, n));
+    }
+
+    /// The factor and the inverse, one value at a time in the order the chunked kernels
+    /// promise: each sum over k in increasing order, from the first term that can be
+    /// non-zero.
+    fn reference(m: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut r = vec![0.0; n * n];
+        for i in 0..n {
+            for j in i..n {
+                let mut acc = m[j * n + i];
+                for k in 0..i {
+                    acc += -r[k * n + i] * r[k * n + j];
+                }
+                r[i * n + j] = acc;
+            }
+            let d = r[i * n + i].sqrt();
+            r[i * n + i] = d;
+            for j in (i + 1)..n {
+                r[i * n + j] /= d;
+            }
+        }
+        let l: Vec<f64> = (0..n * n)
+            .map(|p| {
+                if p % n <= p / n {
+                    r[(p % n) * n + p / n]
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut x = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..i {
+                let mut acc = 0.0;
+                for k in j..i {
+                    acc += l[i * n + k] * x[k * n + j];
+                }
+                x[i * n + j] = -acc / l[i * n + i];
+            }
+            x[i * n + i] = 1.0 / l[i * n + i];
+        }
+        let mut inv = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..=i {
+                let mut acc = 0.0;
+                for k in i..n {
+                    acc += x[k * n + i] * x[k * n + j];
+                }
+                inv[i * n + j] = acc;
+                inv[j * n + i] = acc;
+            }
+        }
+        (l, inv)
+    }
+
+    #[test]
+    fn chunked_kernels_are_bit_identical_to_the_one_value_at_a_time_order() {
+        for n in [3, 9, 21, 40] {
+            let m = spd(n);
+            let (want_l, want_inv) = reference(&m, n);
+            let mut l = m.clone();
+            assert!(cholesky_in_place(&mut l, n));
+            let inv = inverse_from_cholesky(&l, n);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&l), bits(&want_l), "factor, n {n}");
+            assert_eq!(bits(&inv), bits(&want_inv), "inverse, n {n}");
+        }
     }
 }

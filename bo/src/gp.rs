@@ -264,6 +264,7 @@ impl Pairs {
 struct Factored {
     /// Lower Cholesky factor of M, row-major.
     l: Vec<f64>,
+    /// The kernel's correlation of each pair i < j, in that order (as in [`Pairs`]).
     r: Vec<f64>,
     mu: f64,
     v: f64,

@@ -21,8 +21,8 @@ pub fn scales(kind: KernelKind, theta: &[f64]) -> Vec<f64> {
     theta.iter().map(|t| c / t).collect()
 }
 
-/// e^(−s) for s ≥ 0 (0 past the smallest normal number, NaN → 0), within about one
-/// unit in the last place of the correctly rounded value. The kernels' own exponential:
+/// e^(−s) for s ≥ 0 (0 for s ≥ 708, near where libm's result turns subnormal; NaN
+/// stays NaN), within one unit in the last place of the correctly rounded value. The kernels' own exponential:
 /// branch-free, so the block prediction's loop over points vectorises (libm's `exp` is a
 /// call per point, a tenth of a proposal's work), and the same arithmetic on every
 /// machine (libm's result may differ by an ulp between library versions).
@@ -60,9 +60,12 @@ pub fn exp_neg(s: f64) -> f64 {
         p = p * r + c;
     }
     let e = (p * r + 1.0) * r + 1.0;
-    // 2^k from k's bits: the low 12 bits of k + 1023 form the exponent field.
+    // 2^k from k's bits: the mantissa of `shifted` holds 2^51 + k; adding 1023 and
+    // shifting left by 52 leaves k + 1023 (in [2, 1023] for s < 708) in the exponent
+    // field, the sign bit 0.
     let two_k = f64::from_bits(shifted.to_bits().wrapping_add(1023) << 52);
-    if s < 708.0 {
+    // NaN stays NaN (one unordered-or-less comparison: still branch-free).
+    if s < 708.0 || s.is_nan() {
         e * two_k
     } else {
         0.0
@@ -294,14 +297,16 @@ mod tests {
         assert_eq!(exp_neg(0.0), 1.0);
         assert_eq!(exp_neg(708.5), 0.0);
         assert_eq!(exp_neg(f64::INFINITY), 0.0);
-        assert_eq!(exp_neg(f64::NAN), 0.0);
+        assert!(exp_neg(f64::NAN).is_nan());
         let mut rng = engram_rng::Rng::new(11);
         let mut worst = 0.0f64;
         for i in 0..200_000 {
-            // Uniform on [0, 1] and on [0, 707] (log-spread), and exact multiples of ln 2.
-            let s = match i % 3 {
+            // Uniform on [0, 1], log-spread on [0, 706], uniform on [706, 708), and
+            // multiples of ln 2 (where the reduction's k changes).
+            let s = match i % 4 {
                 0 => rng.uniform(),
                 1 => 707.0f64.powf(rng.uniform()) - 1.0,
+                2 => 706.0 + 2.0 * rng.uniform(),
                 _ => f64::from(i % 1000) * std::f64::consts::LN_2,
             };
             let (ours, libm) = (exp_neg(s), (-s).exp());
