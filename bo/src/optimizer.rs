@@ -437,8 +437,8 @@ impl Optimizer {
             });
         }
         if phase == Phase::Final && self.recommendation.is_none() {
-            // The recorded final point is authoritative; its prediction is recomputed
-            // lazily by `recommendation`.
+            // The recorded final point is authoritative; its prediction comes from the
+            // final model, refitted here once per resumed run.
             let predicted = self.predict_at(&trial.unit_params)?;
             self.recommendation = Some(Recommendation {
                 unit: trial.unit_params.clone(),
@@ -454,11 +454,16 @@ impl Optimizer {
     /// schedule's cap); `None` with fewer than two scored points.
     fn final_model(&self) -> Result<Option<FinalModel>, BoError> {
         let (_, x, y) = self.model_data();
+        self.final_model_on(&x, &y)
+    }
+
+    /// [`Optimizer::final_model`] on the run's data `x`, `y` (of `model_data`).
+    fn final_model_on(&self, x: &[Vec<f64>], y: &[f64]) -> Result<Option<FinalModel>, BoError> {
         if x.len() < 2 {
             return Ok(None);
         }
-        let (prior, r, warp) = self.residuals(&x, &y);
-        let (kx, ky) = self.config.schedule.kept(&x, &r);
+        let (prior, r, warp) = self.residuals(x, y);
+        let (kx, ky) = self.config.schedule.kept(x, &r);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
         let gp = Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?;
         Ok(Some((gp.with_prior_mean(prior.clone()), kx, warp)))
@@ -471,14 +476,17 @@ impl Optimizer {
         }))
     }
 
-    /// The recommended point: among evaluated points, the one with the best posterior
-    /// mean (mlrMBO's `best.predicted`), fixed once the final phase begins.
+    /// The recommended point, fixed once the final phase begins: by the configuration's
+    /// [`Recommend`], the evaluated point of best posterior mean (mlrMBO's
+    /// `best.predicted`), or the point of the box minimising mean + `sd_weight` · sd that
+    /// a local search from there finds (kept only if it beats that point); without a
+    /// model, the best observed point.
     pub fn recommendation(&mut self) -> Result<Recommendation, BoError> {
         if let Some(r) = &self.recommendation {
             return Ok(r.clone());
         }
         let (_, x, y) = self.model_data();
-        let rec = match self.final_model()? {
+        let rec = match self.final_model_on(&x, &y)? {
             // Among the points the model holds.
             Some((gp, x, warp)) => {
                 let means = gp.predict_many(&x);
