@@ -134,35 +134,51 @@ pub fn correlations_along(kind: KernelKind, points: &[f64], x: &[f64], out: &mut
         return;
     }
     let mut sum = [0.0f64; ALONG_MAX];
-    let sum = &mut sum[..m];
+    let rows = points.chunks_exact(m).zip(x.iter().copied());
+    correlations_by_dimension(kind, rows, |v, xk| (v - xk).abs(), &mut sum[..m], out);
+}
+
+/// The loop [`correlations_along`] and [`correlations_of_pairs`] share: `rows` yields,
+/// dimension by dimension, every item's coordinate (or difference) in it and that
+/// dimension's constant; `distance` turns the two into the scaled distance r. Each
+/// item's factors multiply in dimension order, its distances add in `sum` (zeros on
+/// entry), as in [`correlation_of`], so the values are the same bit for bit.
+#[inline(always)]
+fn correlations_by_dimension<'a>(
+    kind: KernelKind,
+    rows: impl Iterator<Item = (&'a [f64], f64)>,
+    distance: impl Fn(f64, f64) -> f64,
+    sum: &mut [f64],
+    out: &mut [f64],
+) {
     match kind {
         KernelKind::Matern32 | KernelKind::Matern52 => {
             out.fill(1.0);
             let five_halves = kind == KernelKind::Matern52;
-            for (row, xk) in points.chunks_exact(m).zip(x) {
-                for ((poly, s), v) in out.iter_mut().zip(sum.iter_mut()).zip(row) {
-                    let r = (v - xk).abs();
+            for (row, c) in rows {
+                for ((poly, acc), v) in out.iter_mut().zip(sum.iter_mut()).zip(row) {
+                    let r = distance(*v, c);
                     *poly *= if five_halves {
                         1.0 + r + r * r / 3.0
                     } else {
                         1.0 + r
                     };
-                    *s += r;
+                    *acc += r;
                 }
             }
-            for (poly, s) in out.iter_mut().zip(sum.iter()) {
-                *poly *= exp_neg(*s);
+            for (poly, acc) in out.iter_mut().zip(sum.iter()) {
+                *poly *= exp_neg(*acc);
             }
         }
         KernelKind::SquaredExponential => {
-            for (row, xk) in points.chunks_exact(m).zip(x) {
-                for (s, v) in sum.iter_mut().zip(row) {
-                    let r = (v - xk).abs();
-                    *s += r * r;
+            for (row, c) in rows {
+                for (acc, v) in sum.iter_mut().zip(row) {
+                    let r = distance(*v, c);
+                    *acc += r * r;
                 }
             }
-            for (c, s) in out.iter_mut().zip(sum.iter()) {
-                *c = exp_neg(0.5 * *s);
+            for (out, acc) in out.iter_mut().zip(sum.iter()) {
+                *out = exp_neg(0.5 * *acc);
             }
         }
     }
@@ -182,37 +198,8 @@ crate::dense::wide_fn! {
             return;
         }
         let mut sum = vec![0.0; np];
-        match kind {
-            KernelKind::Matern32 | KernelKind::Matern52 => {
-                out.fill(1.0);
-                let five_halves = kind == KernelKind::Matern52;
-                for (row, sk) in h.chunks_exact(np).zip(scale) {
-                    for ((poly, acc), hv) in out.iter_mut().zip(&mut sum).zip(row) {
-                        let r = hv * sk;
-                        *poly *= if five_halves {
-                            1.0 + r + r * r / 3.0
-                        } else {
-                            1.0 + r
-                        };
-                        *acc += r;
-                    }
-                }
-                for (poly, acc) in out.iter_mut().zip(&sum) {
-                    *poly *= exp_neg(*acc);
-                }
-            }
-            KernelKind::SquaredExponential => {
-                for (row, sk) in h.chunks_exact(np).zip(scale) {
-                    for (acc, hv) in sum.iter_mut().zip(row) {
-                        let r = hv * sk;
-                        *acc += r * r;
-                    }
-                }
-                for (c, acc) in out.iter_mut().zip(&sum) {
-                    *c = exp_neg(0.5 * *acc);
-                }
-            }
-        }
+        let rows = h.chunks_exact(np).zip(scale.iter().copied());
+        correlations_by_dimension(kind, rows, |h, sk| h * sk, &mut sum, out);
     }
 }
 
@@ -316,19 +303,29 @@ mod tests {
         assert!(worst <= 1.0, "{worst} ulp");
     }
 
+    /// `m` points of `d` coordinates uniform on [0, `width`), and the same laid out
+    /// dimension-major (what the functions along points or pairs take).
+    fn random_points(
+        rng: &mut engram_rng::Rng,
+        m: usize,
+        d: usize,
+        width: f64,
+    ) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let points: Vec<Vec<f64>> = (0..m)
+            .map(|_| (0..d).map(|_| width * rng.uniform()).collect())
+            .collect();
+        let along = (0..d)
+            .flat_map(|k| points.iter().map(move |p| p[k]))
+            .collect();
+        (points, along)
+    }
+
     #[test]
     fn correlations_along_points_are_bit_identical_to_one_by_one() {
         let mut rng = engram_rng::Rng::new(7);
         let (m, d) = (13, 4);
-        let points: Vec<Vec<f64>> = (0..m)
-            .map(|_| (0..d).map(|_| 3.0 * rng.uniform()).collect())
-            .collect();
+        let (points, along) = random_points(&mut rng, m, d, 3.0);
         let x: Vec<f64> = (0..d).map(|_| 3.0 * rng.uniform()).collect();
-        let mut along = points[0].clone();
-        along.clear();
-        for k in 0..d {
-            along.extend(points.iter().map(|p| p[k]));
-        }
         for kind in KINDS {
             let mut out = vec![0.0; m];
             correlations_along(kind, &along, &x, &mut out);
@@ -346,11 +343,8 @@ mod tests {
     fn correlations_of_pairs_are_bit_identical_to_one_by_one() {
         let mut rng = engram_rng::Rng::new(9);
         let (np, d) = (37, 5);
-        let h: Vec<Vec<f64>> = (0..np)
-            .map(|_| (0..d).map(|_| 2.0 * rng.uniform()).collect())
-            .collect();
+        let (h, along) = random_points(&mut rng, np, d, 2.0);
         let theta: Vec<f64> = (0..d).map(|k| 0.05 + 0.4 * k as f64).collect();
-        let along: Vec<f64> = (0..d).flat_map(|k| h.iter().map(move |p| p[k])).collect();
         let weights: Vec<f64> = (0..np).map(|_| rng.uniform() - 0.5).collect();
         for kind in KINDS {
             let s = scales(kind, &theta);
