@@ -89,6 +89,41 @@ fn a_full_run_records_every_trial_and_prints_the_result() {
     assert_eq!(entries[0]["object"], "blackbox");
 }
 
+/// The `kernel` every `run_started` event of the log in `data` records, in run order.
+fn recorded_kernels(data: &Path) -> Vec<String> {
+    let file = data.join("export.jsonl");
+    let out = engram(data, &["export", "--out", file.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::read_to_string(&file)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|e| e["type"] == "run_started")
+        .map(|e| e["payload"]["kernel"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn the_default_engine_selects_its_kernel_and_the_paper_criterion_keeps_matern() {
+    let dir = tempfile::tempdir().unwrap();
+    for more in [&[][..], &["--infill", "eqi"], &["--kernel", "gauss"]] {
+        let out = optimize(dir.path(), "", more);
+        assert!(
+            out.status.success(),
+            "{more:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(
+        recorded_kernels(dir.path()),
+        ["selected", "matern32", "squared_exponential"]
+    );
+}
+
 #[test]
 fn evaluator_faults_are_failed_trials_and_the_run_goes_on() {
     let dir = tempfile::tempdir().unwrap();

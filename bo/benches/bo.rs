@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use engram_bo::rng::Rng;
 use engram_bo::{BoConfig, Evaluation, Optimizer};
-use engram_events::{Budget, InfillKind, Phase, RunId, TrialEvaluated};
+use engram_events::{Budget, InfillKind, KernelKind, Phase, RunId, TrialEvaluated};
 
 /// A 9-D success rate: a smooth bump, observed as % of 15 Bernoulli trials.
 fn success_rate(x: &[f64], rng: &mut Rng) -> f64 {
@@ -37,11 +37,13 @@ fn run_at(n: u32, seed: u64, paper: bool) -> Optimizer {
         })
         .seed(seed);
     // Engram's engine as `engram optimize` runs it by default, or the paper's.
-    let builder = builder.infill(if paper {
-        InfillKind::EqiPaperCompat
+    let builder = if paper {
+        builder.infill(InfillKind::EqiPaperCompat)
     } else {
-        InfillKind::ConfidenceBound
-    });
+        builder
+            .infill(InfillKind::ConfidenceBound)
+            .kernel(KernelKind::Selected)
+    };
     let config = builder.build().expect("a valid bench configuration");
     let mut opt = Optimizer::new(config);
     let mut rng = Rng::new(seed + 100);

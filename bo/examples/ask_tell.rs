@@ -3,14 +3,15 @@
 //!
 //! `cargo run --release -p engram-bo --example ask_tell -- DIM SEED [KNOB…]`
 //!
-//! Without knobs: Engram's defaults (a confidence bound with κ = 3, the recommendation
-//! over the whole box). Knobs, applied in order, for the ablations:
+//! Without knobs: Engram's defaults (a confidence bound with κ = 3, the kernel selected
+//! at each fit, the recommendation over the whole box). Knobs, applied in order, for the ablations:
 //! `paper` (the paper's engine, `--paper-compat`), `eqi`, `ei`, `nei`, `cb` (criteria),
 //! `kappa=K`, `rec=evaluated|box|boxW` (the recommendation: evaluated points, or the box
 //! minimiser of mean + W sd), `warp=yj|none` (output warping), `variance=unit`
 //! (signal variance fixed instead of profiled), `prior=flat|dim|dimlog`
 //! (ML or MAP fit), `screen=N` (random candidates screened for the criterion's maximiser's
-//! starts), `restarts=N`, `evals=N` (CMA-ES), `theta_max=V`, `kernel=m52|se`, `beta=B`,
+//! starts), `restarts=N`, `evals=N` (CMA-ES), `theta_max=V`, `kernel=m32|m52|se|select` (default: `select` under the
+//! confidence bound, Matérn 3/2 under the other criteria, as `engram optimize`), `beta=B`,
 //! `refit=every`, `growth=G`, `refine=N`, `local_max=N` (model schedule). With `paper`,
 //! the fit, maximiser and schedule knobs are ignored (it is the paper's engine as
 //! `--paper-compat` runs it); the criterion, kernel and β knobs still apply.
@@ -44,8 +45,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // defaults to the paper's EQI).
     let mut builder = BoConfig::builder(dim)
         .seed(seed)
-        .direction(Direction::Minimize)
-        .infill(InfillKind::ConfidenceBound);
+        .direction(Direction::Minimize);
+    let mut infill = InfillKind::ConfidenceBound;
+    let mut kernel = None;
     let mut gp = GpSettings::default();
     let mut cmaes = CmaesSettings::default();
     let mut schedule = ModelSchedule::default();
@@ -53,10 +55,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (key, value) = knob.split_once('=').unwrap_or((knob, ""));
         match key {
             "" | "default" => {}
-            "paper" => builder = builder.infill(InfillKind::EqiPaperCompat),
-            "ei" => builder = builder.infill(InfillKind::Ei),
-            "eqi" => builder = builder.infill(InfillKind::Eqi),
-            "nei" => builder = builder.infill(InfillKind::NoisyEi),
+            "paper" => infill = InfillKind::EqiPaperCompat,
+            "ei" => infill = InfillKind::Ei,
+            "eqi" => infill = InfillKind::Eqi,
+            "nei" => infill = InfillKind::NoisyEi,
             "rec" if value == "evaluated" => builder = builder.recommend(Recommend::Evaluated),
             "rec" => {
                 let sd_weight = value.strip_prefix("box").ok_or(usage)?;
@@ -67,12 +69,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 };
                 builder = builder.recommend(Recommend::Box { sd_weight });
             }
-            "cb" => builder = builder.infill(InfillKind::ConfidenceBound),
+            "cb" => infill = InfillKind::ConfidenceBound,
             "prior" if value == "flat" => gp.prior = HyperPrior::Flat,
             "prior" if value == "dim" => gp.prior = HyperPrior::DimensionScaled,
             "prior" if value == "dimlog" => gp.prior = HyperPrior::DimensionScaledLogShare,
             "variance" if value == "unit" => gp.variance = Variance::UnitSignal,
-            "kernel" if value == "select" => gp.select_kernel = true,
             "screen" => cmaes.screen = value.parse()?,
             "restarts" => cmaes.restarts = value.parse()?,
             "evals" => cmaes.evals_max = value.parse()?,
@@ -82,8 +83,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 gp.starts = value.parse()?;
                 gp.screened = gp.starts;
             }
-            "kernel" if value == "m52" => builder = builder.kernel(KernelKind::Matern52),
-            "kernel" if value == "se" => builder = builder.kernel(KernelKind::SquaredExponential),
+            "kernel" if value == "m32" => kernel = Some(KernelKind::Matern32),
+            "kernel" if value == "m52" => kernel = Some(KernelKind::Matern52),
+            "kernel" if value == "se" => kernel = Some(KernelKind::SquaredExponential),
+            "kernel" if value == "select" => kernel = Some(KernelKind::Selected),
             "beta" => builder = builder.beta(value.parse()?),
             "kappa" => builder = builder.kappa(value.parse()?),
             "refit" if value == "every" => schedule = ModelSchedule::every_proposal(),
@@ -95,10 +98,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             _ => return Err(format!("unknown knob {knob:?}; {usage}").into()),
         }
     }
-    let paper = args
-        .iter()
-        .skip(3)
-        .any(|a| a.split(',').any(|k| k == "paper"));
+    let kernel = kernel.unwrap_or(match infill {
+        InfillKind::ConfidenceBound => KernelKind::Selected,
+        _ => KernelKind::Matern32,
+    });
+    builder = builder.infill(infill).kernel(kernel);
+    let paper = infill == InfillKind::EqiPaperCompat;
     if !paper {
         builder = builder.gp(gp).cmaes(cmaes).schedule(schedule);
     }

@@ -250,7 +250,9 @@ impl BoConfigBuilder {
     }
     /// Infill criterion. [`InfillKind::EqiPaperCompat`] selects the paper's whole engine
     /// (mlrMBO's EQI, a maximum-likelihood fit at every proposal on every point, CMA-ES
-    /// from the best evaluated point); later calls can still change its parts.
+    /// from the best evaluated point); later calls can still change its parts. Engram's
+    /// engine, as `engram optimize` runs it, is [`InfillKind::ConfidenceBound`] with
+    /// [`KernelKind::Selected`] (the kernel stays the builder's Matérn 3/2 otherwise).
     pub fn infill(mut self, infill: InfillKind) -> Self {
         self.config.infill = infill;
         if infill == InfillKind::EqiPaperCompat {
@@ -271,7 +273,8 @@ impl BoConfigBuilder {
         self.config.kappa = kappa;
         self
     }
-    /// Surrogate kernel.
+    /// Surrogate kernel (default Matérn 3/2, the paper's); [`KernelKind::Selected`] chooses
+    /// one at every fit from scratch, by posterior.
     pub fn kernel(mut self, kernel: KernelKind) -> Self {
         self.config.gp.kernel = kernel;
         self

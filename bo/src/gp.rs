@@ -43,12 +43,19 @@ pub enum GpError {
     /// No hyper-parameters gave a positive-definite covariance.
     #[error("the covariance matrix is singular even with jitter")]
     Singular,
+    /// Conditioning or a warm-started refit asked for [`KernelKind::Selected`]: only a
+    /// fit from scratch chooses a kernel.
+    #[error(
+        "a selected kernel is chosen by a fit from scratch; conditioning needs the chosen one"
+    )]
+    KernelNotChosen,
 }
 
 /// How hyper-parameters are estimated. Inputs are assumed to lie in the unit cube.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GpSettings {
-    /// The kernel.
+    /// The kernel; [`KernelKind::Selected`] fits each of [`SELECTED_AMONG`] and keeps
+    /// the one of highest posterior ([`Gp::fit`] only: conditioning needs a kernel).
     pub kernel: KernelKind,
     /// Smallest length-scale.
     pub theta_min: f64,
@@ -69,10 +76,15 @@ pub struct GpSettings {
     pub prior: HyperPrior,
     /// Whether the process variance is estimated (profiled out, DiceKriging) or fixed.
     pub variance: Variance,
-    /// Fit every kernel (Matérn 3/2, 5/2, squared exponential) and keep the one of
-    /// highest posterior, instead of `kernel` alone.
-    pub select_kernel: bool,
 }
+
+/// The kernels a [`KernelKind::Selected`] fit chooses among, in the order it tries them
+/// (a tie keeps the first).
+pub const SELECTED_AMONG: [KernelKind; 3] = [
+    KernelKind::Matern32,
+    KernelKind::Matern52,
+    KernelKind::SquaredExponential,
+];
 
 /// How the total variance v = σ² + τ² of the standardised observations is set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -124,7 +136,7 @@ impl HyperPrior {
     }
 
     /// ln p(θ, α) up to a constant, with its gradient (∂/∂θ, ∂/∂α).
-    fn log_density(self, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
+    pub fn log_density(self, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
         match self {
             HyperPrior::Flat => (0.0, vec![0.0; hyper.theta.len()], 0.0),
             HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
@@ -166,18 +178,16 @@ impl Default for GpSettings {
             iters_max: 60,
             prior: HyperPrior::DimensionScaled,
             variance: Variance::Profiled,
-            select_kernel: false,
         }
     }
 }
 
 impl GpSettings {
-    /// These settings with `kernel` alone (no selection): how a model is refitted or
-    /// conditioned once its kernel is known.
+    /// These settings with `kernel`: how a model is refitted or conditioned once its
+    /// kernel is known.
     pub fn with_kernel(&self, kernel: KernelKind) -> GpSettings {
         GpSettings {
             kernel,
-            select_kernel: false,
             ..self.clone()
         }
     }
@@ -513,23 +523,21 @@ impl Fitting<'_> {
 
 impl Gp {
     /// Fits the hyper-parameters by maximising the likelihood (times the prior, if any)
-    /// from several starts, and conditions on the data.
+    /// from several starts, and conditions on the data. A [`KernelKind::Selected`]
+    /// kernel fits each of [`SELECTED_AMONG`] from the same random stream and keeps the
+    /// fit of highest posterior.
     pub fn fit(
         x: &[Vec<f64>],
         y: &[f64],
         settings: &GpSettings,
         rng: &mut Rng,
     ) -> Result<Gp, GpError> {
-        if !settings.select_kernel {
+        if settings.kernel != KernelKind::Selected {
             return Gp::fit_one(x, y, settings, rng).map(|(gp, _)| gp);
         }
         let mut best: Option<(Gp, f64)> = None;
         let mut last_error = None;
-        for kernel in [
-            KernelKind::Matern32,
-            KernelKind::Matern52,
-            KernelKind::SquaredExponential,
-        ] {
+        for kernel in SELECTED_AMONG {
             let one = settings.with_kernel(kernel);
             match Gp::fit_one(x, y, &one, &mut rng.clone()) {
                 Ok((gp, f)) if best.as_ref().is_none_or(|b| f < b.1) => best = Some((gp, f)),
@@ -613,6 +621,9 @@ impl Gp {
         y: &[f64],
         settings: &'a GpSettings,
     ) -> Result<Fitting<'a>, GpError> {
+        if settings.kernel == KernelKind::Selected {
+            return Err(GpError::KernelNotChosen);
+        }
         let d = check(x, y)?;
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let pairs = Pairs::new(&flat, x.len(), d);
@@ -649,6 +660,9 @@ impl Gp {
         hyper: Hyper,
     ) -> Result<Gp, GpError> {
         let kernel = settings.kernel;
+        if kernel == KernelKind::Selected {
+            return Err(GpError::KernelNotChosen);
+        }
         let d = check(x, y)?;
         if hyper.theta.len() != d {
             return Err(GpError::DimensionMismatch {

@@ -4,6 +4,10 @@
 //! per-dimension factors s_k of [`scales`] (√3/θ_k for Matérn 3/2, √5/θ_k for Matérn
 //! 5/2, 1/θ_k for the squared exponential): the factors are computed once per model
 //! or likelihood evaluation, so that the inner loops multiply instead of divide.
+//!
+//! [`KernelKind::Selected`] is a choice among kernels, not a kernel: a fitted
+//! [`Gp`](crate::gp::Gp) always holds the one its fit chose, and the functions here
+//! evaluate `Selected` as the first candidate, Matérn 3/2, so that they stay total.
 
 use engram_events::KernelKind;
 
@@ -14,7 +18,7 @@ const SQRT5: f64 = 2.236_067_977_499_79;
 /// `theta` into the kernel's scaled distances.
 pub fn scales(kind: KernelKind, theta: &[f64]) -> Vec<f64> {
     let c = match kind {
-        KernelKind::Matern32 => SQRT3,
+        KernelKind::Matern32 | KernelKind::Selected => SQRT3,
         KernelKind::Matern52 => SQRT5,
         KernelKind::SquaredExponential => 1.0,
     };
@@ -89,7 +93,7 @@ pub fn correlation(kind: KernelKind, h: &[f64], scale: &[f64]) -> f64 {
 #[inline]
 fn correlation_of(kind: KernelKind, r: impl Iterator<Item = f64>) -> f64 {
     match kind {
-        KernelKind::Matern32 => {
+        KernelKind::Matern32 | KernelKind::Selected => {
             let (mut poly, mut sum) = (1.0, 0.0);
             for r in r {
                 poly *= 1.0 + r;
@@ -152,7 +156,7 @@ fn correlations_by_dimension<'a>(
     out: &mut [f64],
 ) {
     match kind {
-        KernelKind::Matern32 | KernelKind::Matern52 => {
+        KernelKind::Matern32 | KernelKind::Matern52 | KernelKind::Selected => {
             out.fill(1.0);
             let five_halves = kind == KernelKind::Matern52;
             for (row, c) in rows {
@@ -218,7 +222,7 @@ crate::dense::wide_fn! {
         for (row, sk) in h.chunks_exact(np).zip(scale) {
             // One loop per kernel, so that each vectorises without a branch inside.
             match kind {
-                KernelKind::Matern32 => {
+                KernelKind::Matern32 | KernelKind::Selected => {
                     for (f, hv) in factors.iter_mut().zip(row) {
                         *f = dlog_factor(KernelKind::Matern32, hv * sk);
                     }
@@ -245,7 +249,7 @@ crate::dense::wide_fn! {
 #[inline(always)]
 pub fn dlog_factor(kind: KernelKind, r: f64) -> f64 {
     match kind {
-        KernelKind::Matern32 => r * r / (1.0 + r),
+        KernelKind::Matern32 | KernelKind::Selected => r * r / (1.0 + r),
         KernelKind::Matern52 => r * r * (1.0 + r) / (3.0 * (1.0 + r + r * r / 3.0)),
         KernelKind::SquaredExponential => r * r,
     }
@@ -266,7 +270,7 @@ mod tests {
         h.iter()
             .zip(theta)
             .map(|(h, t)| match kind {
-                KernelKind::Matern32 => {
+                KernelKind::Matern32 | KernelKind::Selected => {
                     let r = SQRT3 * h / t;
                     (1.0 + r) * (-r).exp()
                 }

@@ -1,6 +1,8 @@
 //! The Gaussian process against closed forms and finite differences.
 
-use engram_bo::gp::{log_likelihood_with, Gp, GpSettings, Hyper, Variance};
+use engram_bo::gp::{
+    log_likelihood_with, Gp, GpError, GpSettings, Hyper, Variance, SELECTED_AMONG,
+};
 use engram_bo::rng::Rng;
 use engram_events::KernelKind;
 
@@ -263,4 +265,79 @@ fn noisy_ei_never_asks_again_at_the_incumbent() {
     // EI over the best mean, blind to the incumbent's own uncertainty, does not see it.
     let plain = ei.rank_many(&[x[best].clone()])[0];
     assert!(plain > at[0] + 3.0, "EI {plain} vs noisy EI {}", at[0]);
+}
+
+/// Log posterior of `hyper` under `settings` (likelihood times the settings' prior).
+fn log_posterior(x: &[Vec<f64>], y: &[f64], settings: &GpSettings, hyper: &Hyper) -> f64 {
+    log_likelihood_with(x, y, settings, hyper).unwrap().0 + settings.prior.log_density(hyper).0
+}
+
+#[test]
+fn a_selected_kernel_is_the_fit_of_highest_posterior() {
+    // Two data sets a different kernel should win: a smooth function without noise, and
+    // a kinked one (|x − ½|) with noise.
+    let mut rng = Rng::new(11);
+    let x = uniform_points(&mut rng, 24, 2);
+    let smooth: Vec<f64> = x.iter().map(|p| (2.0 * p[0]).sin() + p[1] * p[1]).collect();
+    let kinked: Vec<f64> = x
+        .iter()
+        .map(|p| 3.0 * (p[0] - 0.5).abs() + 0.2 * rng.normal())
+        .collect();
+    let mut chosen = Vec::new();
+    for y in [&smooth, &kinked] {
+        let settings = GpSettings {
+            kernel: KernelKind::Selected,
+            ..GpSettings::default()
+        };
+        let fit_rng = Rng::new(5);
+        let selected = Gp::fit(&x, y, &settings, &mut fit_rng.clone()).unwrap();
+        assert_ne!(
+            selected.kernel(),
+            KernelKind::Selected,
+            "a fit holds a concrete kernel"
+        );
+        let mut best = f64::NEG_INFINITY;
+        for kernel in SELECTED_AMONG {
+            let one = settings.with_kernel(kernel);
+            let gp = Gp::fit(&x, y, &one, &mut fit_rng.clone()).unwrap();
+            let posterior = log_posterior(&x, y, &one, gp.hyper());
+            if kernel == selected.kernel() {
+                // The same fit as the kernel alone, from the same random stream.
+                assert_eq!(gp.hyper(), selected.hyper(), "{kernel:?}");
+            }
+            best = best.max(posterior);
+        }
+        let own = log_posterior(
+            &x,
+            y,
+            &settings.with_kernel(selected.kernel()),
+            selected.hyper(),
+        );
+        assert!(
+            own >= best - 1e-9,
+            "selected {own} below the best fit's {best}"
+        );
+        chosen.push(selected.kernel());
+    }
+    // A smooth noiseless function is no Matérn 3/2's: selection must be able to move.
+    assert_ne!(chosen[0], KernelKind::Matern32, "chosen: {chosen:?}");
+}
+
+#[test]
+fn conditioning_needs_a_chosen_kernel() {
+    let x = vec![vec![0.1], vec![0.5], vec![0.9]];
+    let y = [1.0, 0.0, 2.0];
+    let hyper = Hyper {
+        theta: vec![0.3],
+        alpha: 0.9,
+    };
+    let err = Gp::with_hyper(&x, &y, KernelKind::Selected, hyper.clone()).unwrap_err();
+    assert!(matches!(err, GpError::KernelNotChosen), "{err}");
+    let settings = GpSettings {
+        kernel: KernelKind::Selected,
+        ..GpSettings::default()
+    };
+    let err = Gp::refine(&x, &y, &settings, &hyper, 5).unwrap_err();
+    assert!(matches!(err, GpError::KernelNotChosen), "{err}");
+    assert!(log_likelihood_with(&x, &y, &settings, &hyper).is_none());
 }

@@ -98,6 +98,10 @@ pub enum KernelKind {
     Matern52,
     /// Squared exponential (Gaussian).
     SquaredExponential,
+    /// Chosen at every from-scratch fit: whichever of Matérn 3/2, Matérn 5/2 and the
+    /// squared exponential has the highest posterior on the data (Engram's default
+    /// engine). Warm-started refits keep the kernel their anchor fit chose.
+    Selected,
 }
 
 /// Whether the score is to be maximised (grasp success) or minimised (a cost).

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use clap::ValueEnum;
-use engram_events::{Budget, InfillKind};
+use engram_events::{Budget, InfillKind, KernelKind};
 use engram_life::system::LocalEvaluator;
 use engram_life::{Actors, Arm, LifeConfig, LifeReport, RunPlan, Step, SystemConfig, TimeSplit};
 use engram_optimizer_actor::OptimizerSettings;
@@ -186,6 +186,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         "--trial-timeout must be more than 0 and at most {}",
         humantime::format_duration(max)
     );
+    let arm_infill: InfillKind = args.infill.into();
     let arm = Arm {
         name: String::new(),
         source: engram_life::SourceChoice::Nearest,
@@ -193,7 +194,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
             TransferArg::Nearest | TransferArg::Prior => args.transfer_count,
             TransferArg::Off => 0,
         },
-        infill: args.infill.into(),
+        infill: arm_infill,
         prior: matches!(args.transfer, TransferArg::Prior),
         transferred_first: matches!(args.transfer, TransferArg::Prior),
         from_arm: None,
@@ -233,7 +234,14 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         config: LifeConfig {
             steps,
             by_arm: false,
-            plan: RunPlan::paper(engram_life::grasp_space(), budget, args.seed),
+            plan: RunPlan {
+                // The confidence bound is `engram optimize`'s engine: its kernel too.
+                kernel: match arm_infill {
+                    InfillKind::ConfidenceBound => KernelKind::Selected,
+                    _ => KernelKind::Matern32,
+                },
+                ..RunPlan::paper(engram_life::grasp_space(), budget, args.seed)
+            },
             attempts: args.attempts.unwrap_or(defaults.attempts) as u32,
         },
         comparer: args.compare.comparer(data)?,

@@ -48,9 +48,10 @@ pub struct Args {
     /// screened starts for CMA-ES and warm-started refits (README: "Optimiser").
     #[arg(long)]
     paper_compat: bool,
-    /// Kernel of the surrogate.
-    #[arg(long, value_enum, default_value_t = KernelArg::Matern32)]
-    kernel: KernelArg,
+    /// Kernel of the surrogate. Default: `select` (chosen at each fit by posterior)
+    /// under the confidence bound, Matérn 3/2, the paper's, under the other criteria.
+    #[arg(long, value_enum)]
+    kernel: Option<KernelArg>,
     /// Seed of the run (default: drawn from the clock, recorded in the log).
     #[arg(long)]
     seed: Option<u64>,
@@ -99,6 +100,8 @@ pub enum KernelArg {
     Matern52,
     /// Squared exponential.
     Gauss,
+    /// Whichever of the three has the highest posterior, chosen at each fit from scratch.
+    Select,
 }
 
 impl From<KernelArg> for KernelKind {
@@ -107,6 +110,7 @@ impl From<KernelArg> for KernelKind {
             KernelArg::Matern32 => KernelKind::Matern32,
             KernelArg::Matern52 => KernelKind::Matern52,
             KernelArg::Gauss => KernelKind::SquaredExponential,
+            KernelArg::Select => KernelKind::Selected,
         }
     }
 }
@@ -123,6 +127,16 @@ impl Args {
             (Some(InfillArg::Ei), false) => InfillKind::Ei,
             (Some(InfillArg::Nei), false) => InfillKind::NoisyEi,
         })
+    }
+
+    /// The kernel asked for, or the engine's own: selected under the confidence bound
+    /// (README "Optimiser" has the benchmark behind it), the paper's elsewhere.
+    fn kernel_kind(&self, infill: InfillKind) -> KernelKind {
+        match (self.kernel, infill) {
+            (Some(k), _) => k.into(),
+            (None, InfillKind::ConfidenceBound) => KernelKind::Selected,
+            (None, _) => KernelKind::Matern32,
+        }
     }
 }
 
@@ -232,6 +246,7 @@ fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<R
         space.dim()
     );
     let seed = args.seed.unwrap_or_else(clock_seed);
+    let kernel = args.kernel_kind(infill);
     let direction = if args.minimize {
         Direction::Minimize
     } else {
@@ -242,7 +257,7 @@ fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<R
         .budget(args.budget)
         .beta(args.beta)
         .infill(infill)
-        .kernel(args.kernel.into())
+        .kernel(kernel)
         .direction(direction)
         .parallel(args.parallel)
         .seed(seed)
@@ -256,7 +271,7 @@ fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<R
         seed,
         beta: args.beta,
         infill,
-        kernel: args.kernel.into(),
+        kernel,
         direction,
         parallel: args.parallel,
         transferred: Vec::new(),
