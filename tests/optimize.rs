@@ -122,6 +122,10 @@ fn the_default_engine_selects_its_kernel_and_the_paper_criterion_keeps_matern() 
         recorded_kernels(dir.path()),
         ["selected", "matern32", "squared_exponential"]
     );
+    // A resumed run keeps the kernel its log records: asking for another is refused.
+    let out = optimize(dir.path(), "", &["--resume", "0", "--kernel", "gauss"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--kernel"));
 }
 
 #[test]

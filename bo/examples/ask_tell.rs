@@ -46,7 +46,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut builder = BoConfig::builder(dim)
         .seed(seed)
         .direction(Direction::Minimize);
-    let mut infill = InfillKind::ConfidenceBound;
+    let mut paper = false;
+    let mut infill = None;
     let mut kernel = None;
     let mut gp = GpSettings::default();
     let mut cmaes = CmaesSettings::default();
@@ -55,10 +56,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (key, value) = knob.split_once('=').unwrap_or((knob, ""));
         match key {
             "" | "default" => {}
-            "paper" => infill = InfillKind::EqiPaperCompat,
-            "ei" => infill = InfillKind::Ei,
-            "eqi" => infill = InfillKind::Eqi,
-            "nei" => infill = InfillKind::NoisyEi,
+            "paper" => {
+                paper = true;
+                infill = Some(InfillKind::EqiPaperCompat);
+            }
+            "ei" => infill = Some(InfillKind::Ei),
+            "eqi" => infill = Some(InfillKind::Eqi),
+            "nei" => infill = Some(InfillKind::NoisyEi),
             "rec" if value == "evaluated" => builder = builder.recommend(Recommend::Evaluated),
             "rec" => {
                 let sd_weight = value.strip_prefix("box").ok_or(usage)?;
@@ -69,7 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 };
                 builder = builder.recommend(Recommend::Box { sd_weight });
             }
-            "cb" => infill = InfillKind::ConfidenceBound,
+            "cb" => infill = Some(InfillKind::ConfidenceBound),
             "prior" if value == "flat" => gp.prior = HyperPrior::Flat,
             "prior" if value == "dim" => gp.prior = HyperPrior::DimensionScaled,
             "prior" if value == "dimlog" => gp.prior = HyperPrior::DimensionScaledLogShare,
@@ -98,12 +102,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             _ => return Err(format!("unknown knob {knob:?}; {usage}").into()),
         }
     }
+    // `paper` installs the paper's engine; a criterion knob after it changes only the
+    // criterion. Engram's engine selects its kernel, the paper's is Matérn 3/2.
+    if paper {
+        builder = builder.infill(InfillKind::EqiPaperCompat);
+    }
+    let infill = infill.unwrap_or(InfillKind::ConfidenceBound);
     let kernel = kernel.unwrap_or(match infill {
-        InfillKind::ConfidenceBound => KernelKind::Selected,
+        InfillKind::ConfidenceBound if !paper => KernelKind::Selected,
         _ => KernelKind::Matern32,
     });
     builder = builder.infill(infill).kernel(kernel);
-    let paper = infill == InfillKind::EqiPaperCompat;
     if !paper {
         builder = builder.gp(gp).cmaes(cmaes).schedule(schedule);
     }

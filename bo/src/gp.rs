@@ -535,15 +535,20 @@ impl Gp {
         if settings.kernel != KernelKind::Selected {
             return Gp::fit_one(x, y, settings, rng).map(|(gp, _)| gp);
         }
+        // Every kernel's fit draws from the same stream; the caller's stream then moves
+        // on as after one fit, so that its next draws are not the fit's again.
+        let start = rng.clone();
         let mut best: Option<(Gp, f64)> = None;
         let mut last_error = None;
         for kernel in SELECTED_AMONG {
             let one = settings.with_kernel(kernel);
-            match Gp::fit_one(x, y, &one, &mut rng.clone()) {
+            let mut own = start.clone();
+            match Gp::fit_one(x, y, &one, &mut own) {
                 Ok((gp, f)) if best.as_ref().is_none_or(|b| f < b.1) => best = Some((gp, f)),
                 Ok(_) => {}
                 Err(e) => last_error = Some(e),
             }
+            *rng = own;
         }
         best.map(|(gp, _)| gp)
             .ok_or(last_error.unwrap_or(GpError::Singular))

@@ -17,6 +17,7 @@ const SQRT5: f64 = 2.236_067_977_499_79;
 /// The per-dimension factors that turn coordinate differences under length-scales
 /// `theta` into the kernel's scaled distances.
 pub fn scales(kind: KernelKind, theta: &[f64]) -> Vec<f64> {
+    debug_assert_ne!(kind, KernelKind::Selected, "a model holds a chosen kernel");
     let c = match kind {
         KernelKind::Matern32 | KernelKind::Selected => SQRT3,
         KernelKind::Matern52 => SQRT5,

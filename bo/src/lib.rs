@@ -1,8 +1,9 @@
 //! Engram's Bayesian-optimisation engine: noisy BO as in Petit et al. 2018, pure.
 //!
 //! A Gaussian-process surrogate with a
-//! tensor-product Matérn 3/2 kernel (5/2 and squared exponential too) and a nugget,
-//! fitted by maximum likelihood; a maximin Latin-hypercube initial design (with points
+//! tensor-product Matérn 3/2 kernel (5/2 and squared exponential too, or the one of the
+//! three with the highest posterior at each fit) and a nugget, fitted by maximum
+//! likelihood or a posterior; a maximin Latin-hypercube initial design (with points
 //! transferred from similar objects in place of its last points); Expected Quantile
 //! Improvement (or EI, or a confidence bound) maximised by CMA-ES with restarts; and a
 //! final phase that re-evaluates the best *predicted* point.

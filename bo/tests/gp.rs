@@ -274,8 +274,8 @@ fn log_posterior(x: &[Vec<f64>], y: &[f64], settings: &GpSettings, hyper: &Hyper
 
 #[test]
 fn a_selected_kernel_is_the_fit_of_highest_posterior() {
-    // Two data sets a different kernel should win: a smooth function without noise, and
-    // a kinked one (|x − ½|) with noise.
+    // Two data sets, a smooth function without noise and a kinked one (|x − ½|) with
+    // noise: on each the selection must keep the best of the three fits.
     let mut rng = Rng::new(11);
     let x = uniform_points(&mut rng, 24, 2);
     let smooth: Vec<f64> = x.iter().map(|p| (2.0 * p[0]).sin() + p[1] * p[1]).collect();

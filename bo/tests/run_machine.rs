@@ -104,18 +104,31 @@ fn changing_the_heap_seed_leaves_the_proposals_unchanged() {
 
 #[test]
 fn parallel_results_are_released_in_iteration_order_and_resume_exactly() {
-    let mut run = Run::resume(started(3, 5, 3), &[], Limits::default()).unwrap();
-    let (orders, log) = drive(&mut run, |o| Evaluation::score(branin(&o.proposal.unit)));
-    let iterations: Vec<u32> = log.iter().map(|t| t.iteration).collect();
-    assert_eq!(iterations, (0..14).collect::<Vec<_>>());
-    // Resuming from any prefix of the log hands out exactly the remaining orders.
-    for cut in 0..=14 {
-        let mut resumed = Run::resume(started(3, 5, 3), &log[..cut], Limits::default()).unwrap();
-        let (rest, _) = drive(&mut resumed, |o| {
-            Evaluation::score(branin(&o.proposal.unit))
-        });
-        // Inside a batch too: the batch is asked again and its recorded members told.
-        assert_eq!(rest, orders[cut..].to_vec(), "resumed at {cut}");
+    // The paper's criterion, and Engram's engine with its kernel selected at each fit.
+    let engine = RunStarted {
+        infill: InfillKind::ConfidenceBound,
+        kernel: KernelKind::Selected,
+        ..started(3, 5, 3)
+    };
+    for config in [started(3, 5, 3), engine] {
+        let mut run = Run::resume(config.clone(), &[], Limits::default()).unwrap();
+        let (orders, log) = drive(&mut run, |o| Evaluation::score(branin(&o.proposal.unit)));
+        let iterations: Vec<u32> = log.iter().map(|t| t.iteration).collect();
+        assert_eq!(iterations, (0..14).collect::<Vec<_>>());
+        // Resuming from any prefix of the log hands out exactly the remaining orders.
+        for cut in 0..=14 {
+            let mut resumed = Run::resume(config.clone(), &log[..cut], Limits::default()).unwrap();
+            let (rest, _) = drive(&mut resumed, |o| {
+                Evaluation::score(branin(&o.proposal.unit))
+            });
+            // Inside a batch too: the batch is asked again and its recorded members told.
+            assert_eq!(
+                rest,
+                orders[cut..].to_vec(),
+                "{:?} resumed at {cut}",
+                config.kernel
+            );
+        }
     }
 }
 

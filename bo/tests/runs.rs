@@ -7,7 +7,7 @@ use engram_bo::Recommend;
 use engram_bo::{
     BatchStrategy, BoConfig, BoConfigBuilder, BoError, Evaluation, Optimizer, Proposal,
 };
-use engram_events::{Budget, Direction, InfillKind, Phase, TrialEvaluated};
+use engram_events::{Budget, Direction, InfillKind, KernelKind, Phase, TrialEvaluated};
 
 /// Branin on [−5, 10] × [0, 15]; global minimum 0.397887.
 fn branin(u: &[f64]) -> f64 {
@@ -99,11 +99,12 @@ fn resuming_after_a_kill_gives_the_uninterrupted_sequence() {
             },
         )
     };
-    // Engram's engine: the confidence bound, the recommendation searched over the box,
-    // with output warping on.
+    // Engram's engine: the confidence bound, its kernel selected at each fit, the
+    // recommendation searched over the box, with output warping on.
     let engine = |seed| {
         branin_builder(seed)
             .infill(InfillKind::ConfidenceBound)
+            .kernel(KernelKind::Selected)
             .warp(OutputWarp::YeoJohnson)
             .build()
             .unwrap()

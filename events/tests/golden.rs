@@ -143,3 +143,22 @@ fn a_replicated_record_matches_its_golden_bytes_and_keeps_its_origin() {
     bad[17] ^= 0x01;
     assert!(envelope::decode(SEQ, &bad).is_err());
 }
+
+#[test]
+fn kernel_variants_keep_their_numbers() {
+    // Old logs hold these indices; a new kernel goes last.
+    use engram_events::KernelKind;
+    let config = bincode::config::standard();
+    for (kernel, index) in [
+        (KernelKind::Matern32, 0u8),
+        (KernelKind::Matern52, 1),
+        (KernelKind::SquaredExponential, 2),
+        (KernelKind::Selected, 3),
+    ] {
+        assert_eq!(
+            bincode::encode_to_vec(kernel, config).unwrap(),
+            [index],
+            "{kernel:?}"
+        );
+    }
+}

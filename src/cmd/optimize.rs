@@ -50,7 +50,7 @@ pub struct Args {
     paper_compat: bool,
     /// Kernel of the surrogate. Default: `select` (chosen at each fit by posterior)
     /// under the confidence bound, Matérn 3/2, the paper's, under the other criteria.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, conflicts_with = "resume")]
     kernel: Option<KernelArg>,
     /// Seed of the run (default: drawn from the clock, recorded in the log).
     #[arg(long)]
@@ -85,7 +85,8 @@ pub enum InfillArg {
     Eqi,
     /// Expected Improvement.
     Ei,
-    /// Confidence bound (κ = 3), recommendation over the whole box: the default.
+    /// Confidence bound (κ = 3), kernel selected at each fit, recommendation over the
+    /// whole box: the default.
     Cb,
     /// Noisy Expected Improvement over the incumbent.
     Nei,
