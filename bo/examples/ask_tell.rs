@@ -28,7 +28,7 @@ use engram_bo::cmaes::CmaesSettings;
 use engram_bo::gp::{GpSettings, HyperPrior, Variance};
 use engram_bo::schedule::ModelSchedule;
 use engram_bo::warp::OutputWarp;
-use engram_bo::{BoConfig, Evaluation, Optimizer, Recommend};
+use engram_bo::{engine_kernel, BoConfig, Evaluation, Optimizer, Recommend};
 use engram_events::{Direction, InfillKind, KernelKind, Phase};
 
 fn line(tag: &str, x: &[f64]) -> String {
@@ -108,9 +108,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         builder = builder.infill(InfillKind::EqiPaperCompat);
     }
     let infill = infill.unwrap_or(InfillKind::ConfidenceBound);
-    let kernel = kernel.unwrap_or(match infill {
-        InfillKind::ConfidenceBound if !paper => KernelKind::Selected,
-        _ => KernelKind::Matern32,
+    let kernel = kernel.unwrap_or(if paper {
+        KernelKind::Matern32
+    } else {
+        engine_kernel(infill)
     });
     builder = builder.infill(infill).kernel(kernel);
     if !paper {

@@ -115,6 +115,15 @@ pub struct BoConfigBuilder {
     config: BoConfig,
 }
 
+/// The kernel a run of `infill` uses unless told one: Engram's engine (the confidence
+/// bound) selects it at each fit, the other criteria keep the paper's Matérn 3/2.
+pub fn engine_kernel(infill: InfillKind) -> KernelKind {
+    match infill {
+        InfillKind::ConfidenceBound => KernelKind::Selected,
+        _ => KernelKind::Matern32,
+    }
+}
+
 /// Most trials one run may hold: far beyond any budget a robot can spend, and far from
 /// the `u32` arithmetic of iterations.
 pub const TRIALS_MAX: u32 = 100_000;

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use clap::ValueEnum;
-use engram_events::{Budget, InfillKind, KernelKind};
+use engram_events::{Budget, InfillKind};
 use engram_life::system::LocalEvaluator;
 use engram_life::{Actors, Arm, LifeConfig, LifeReport, RunPlan, Step, SystemConfig, TimeSplit};
 use engram_optimizer_actor::OptimizerSettings;
@@ -235,11 +235,8 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
             steps,
             by_arm: false,
             plan: RunPlan {
-                // The confidence bound is `engram optimize`'s engine: its kernel too.
-                kernel: match arm_infill {
-                    InfillKind::ConfidenceBound => KernelKind::Selected,
-                    _ => KernelKind::Matern32,
-                },
+                // The kernel `engram optimize` gives the same criterion.
+                kernel: engram_bo::engine_kernel(arm_infill),
                 ..RunPlan::paper(engram_life::grasp_space(), budget, args.seed)
             },
             attempts: args.attempts.unwrap_or(defaults.attempts) as u32,

@@ -7,7 +7,7 @@ use std::time::Duration;
 use anyhow::bail;
 use clap::ValueEnum;
 use engram_bo::run::{Ending, Limits, Stop};
-use engram_bo::BoConfig;
+use engram_bo::{engine_kernel, BoConfig};
 use engram_events::{
     Budget, Direction, Event, InfillKind, KernelKind, RunFinished, RunId, RunStarted,
 };
@@ -130,14 +130,11 @@ impl Args {
         })
     }
 
-    /// The kernel asked for, or the engine's own: selected under the confidence bound
-    /// (README "Optimiser" has the benchmark behind it), the paper's elsewhere.
+    /// The kernel asked for, or the engine's own ([`engine_kernel`]; README "Optimiser"
+    /// has the benchmark behind it).
     fn kernel_kind(&self, infill: InfillKind) -> KernelKind {
-        match (self.kernel, infill) {
-            (Some(k), _) => k.into(),
-            (None, InfillKind::ConfidenceBound) => KernelKind::Selected,
-            (None, _) => KernelKind::Matern32,
-        }
+        self.kernel
+            .map_or_else(|| engine_kernel(infill), KernelKind::from)
     }
 }
 
