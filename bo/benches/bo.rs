@@ -11,8 +11,8 @@
 use std::time::{Duration, Instant};
 
 use engram_bo::rng::Rng;
-use engram_bo::{BoConfig, Evaluation, Optimizer};
-use engram_events::{Budget, InfillKind, KernelKind, Phase, RunId, TrialEvaluated};
+use engram_bo::{engine_kernel, BoConfig, Evaluation, Optimizer};
+use engram_events::{Budget, InfillKind, Phase, RunId, TrialEvaluated};
 
 /// A 9-D success rate: a smooth bump, observed as % of 15 Bernoulli trials.
 fn success_rate(x: &[f64], rng: &mut Rng) -> f64 {
@@ -42,7 +42,7 @@ fn run_at(n: u32, seed: u64, paper: bool) -> Optimizer {
     } else {
         builder
             .infill(InfillKind::ConfidenceBound)
-            .kernel(KernelKind::Selected)
+            .kernel(engine_kernel(InfillKind::ConfidenceBound))
     };
     let config = builder.build().expect("a valid bench configuration");
     let mut opt = Optimizer::new(config);

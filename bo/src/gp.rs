@@ -10,7 +10,7 @@
 use engram_events::KernelKind;
 
 use super::dense;
-use super::kernel::{self, correlation_between, correlations_along, scales};
+use super::kernel::{self, correlation_between, correlations_along, scales, Kernel};
 use super::lbfgs;
 use super::prior::PriorMean;
 use super::rng::Rng;
@@ -80,10 +80,10 @@ pub struct GpSettings {
 
 /// The kernels a [`KernelKind::Selected`] fit chooses among, in the order it tries them
 /// (a tie keeps the first).
-pub const SELECTED_AMONG: [KernelKind; 3] = [
-    KernelKind::Matern32,
-    KernelKind::Matern52,
-    KernelKind::SquaredExponential,
+pub const SELECTED_AMONG: [Kernel; 3] = [
+    Kernel::Matern32,
+    Kernel::Matern52,
+    Kernel::SquaredExponential,
 ];
 
 /// How the total variance v = σ² + τ² of the standardised observations is set.
@@ -226,7 +226,7 @@ pub struct Reference {
 /// A fitted Gaussian process.
 #[derive(Debug, Clone)]
 pub struct Gp {
-    kernel: KernelKind,
+    kernel: Kernel,
     d: usize,
     n: usize,
     /// The kernel's per-dimension factors ([`scales`]) under `hyper`.
@@ -288,7 +288,7 @@ struct Factored {
 fn factor(
     pairs: &Pairs,
     y: &[f64],
-    kernel: KernelKind,
+    kernel: Kernel,
     variance: Variance,
     hyper: &Hyper,
 ) -> Option<Factored> {
@@ -359,7 +359,7 @@ fn factor(
 fn likelihood_and_gradient(
     pairs: &Pairs,
     y: &[f64],
-    kernel: KernelKind,
+    kernel: Kernel,
     variance: Variance,
     hyper: &Hyper,
 ) -> Option<(f64, Vec<f64>, f64)> {
@@ -442,12 +442,14 @@ pub fn log_likelihood_with(
     hyper: &Hyper,
 ) -> Option<(f64, Vec<f64>, f64)> {
     let f = Gp::fitting(x, y, settings).ok()?;
-    likelihood_and_gradient(&f.pairs, &f.ys, settings.kernel, settings.variance, hyper)
+    likelihood_and_gradient(&f.pairs, &f.ys, f.kernel, settings.variance, hyper)
 }
 
 /// One likelihood maximisation's problem: the data's pairwise distances, the
 /// standardised values, and the smooth reparametrisation of the bounded (θ, α).
 struct Fitting<'a> {
+    /// The kernel of `settings`, chosen.
+    kernel: Kernel,
     pairs: Pairs,
     ys: Vec<f64>,
     d: usize,
@@ -493,7 +495,7 @@ impl Fitting<'_> {
         let (d, s) = (self.d, self.settings);
         let hyper = self.decode(eta);
         let (ll, mut g_theta, mut g_alpha) =
-            likelihood_and_gradient(&self.pairs, &self.ys, s.kernel, s.variance, &hyper)?;
+            likelihood_and_gradient(&self.pairs, &self.ys, self.kernel, s.variance, &hyper)?;
         let (lp, gp_theta, gp_alpha) = self.settings.prior.log_density(&hyper);
         g_theta.iter_mut().zip(&gp_theta).for_each(|(g, p)| *g += p);
         g_alpha += gp_alpha;
@@ -511,7 +513,7 @@ impl Fitting<'_> {
     fn value(&self, eta: &[f64]) -> f64 {
         let hyper = self.decode(eta);
         let s = self.settings;
-        factor(&self.pairs, &self.ys, s.kernel, s.variance, &hyper).map_or(f64::INFINITY, |f| {
+        factor(&self.pairs, &self.ys, self.kernel, s.variance, &hyper).map_or(f64::INFINITY, |f| {
             -(f.log_likelihood + self.settings.prior.log_density(&hyper).0)
         })
     }
@@ -532,7 +534,7 @@ impl Gp {
         settings: &GpSettings,
         rng: &mut Rng,
     ) -> Result<Gp, GpError> {
-        if settings.kernel != KernelKind::Selected {
+        if Kernel::chosen(settings.kernel).is_some() {
             return Gp::fit_one(x, y, settings, rng).map(|(gp, _)| gp);
         }
         // Every kernel's fit draws from the same stream; the caller's stream then moves
@@ -541,7 +543,7 @@ impl Gp {
         let mut best: Option<(Gp, f64)> = None;
         let mut last_error = None;
         for kernel in SELECTED_AMONG {
-            let one = settings.with_kernel(kernel);
+            let one = settings.with_kernel(kernel.into());
             let mut own = start.clone();
             match Gp::fit_one(x, y, &one, &mut own) {
                 Ok((gp, f)) if best.as_ref().is_none_or(|b| f < b.1) => best = Some((gp, f)),
@@ -626,14 +628,13 @@ impl Gp {
         y: &[f64],
         settings: &'a GpSettings,
     ) -> Result<Fitting<'a>, GpError> {
-        if settings.kernel == KernelKind::Selected {
-            return Err(GpError::KernelNotChosen);
-        }
+        let kernel = Kernel::chosen(settings.kernel).ok_or(GpError::KernelNotChosen)?;
         let d = check(x, y)?;
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let pairs = Pairs::new(&flat, x.len(), d);
         let (ys, _, _) = standardise(y);
         Ok(Fitting {
+            kernel,
             pairs,
             ys,
             d,
@@ -664,10 +665,7 @@ impl Gp {
         settings: &GpSettings,
         hyper: Hyper,
     ) -> Result<Gp, GpError> {
-        let kernel = settings.kernel;
-        if kernel == KernelKind::Selected {
-            return Err(GpError::KernelNotChosen);
-        }
+        let kernel = Kernel::chosen(settings.kernel).ok_or(GpError::KernelNotChosen)?;
         let d = check(x, y)?;
         if hyper.theta.len() != d {
             return Err(GpError::DimensionMismatch {
@@ -729,7 +727,7 @@ impl Gp {
     }
 
     /// The kernel the model was fitted with.
-    pub fn kernel(&self) -> KernelKind {
+    pub fn kernel(&self) -> Kernel {
         self.kernel
     }
 

@@ -5,23 +5,57 @@
 //! 5/2, 1/θ_k for the squared exponential): the factors are computed once per model
 //! or likelihood evaluation, so that the inner loops multiply instead of divide.
 //!
-//! [`KernelKind::Selected`] is a choice among kernels, not a kernel: a fitted
-//! [`Gp`](crate::gp::Gp) always holds the one its fit chose, and the functions here
-//! evaluate `Selected` as the first candidate, Matérn 3/2, so that they stay total.
+//! The functions take a [`Kernel`], a concrete correlation function; the run's recorded
+//! [`KernelKind`] may instead be a choice among kernels ([`KernelKind::Selected`]), which
+//! a fit resolves into the `Kernel` its model then holds.
 
 use engram_events::KernelKind;
 
 const SQRT3: f64 = 1.732_050_807_568_877_2;
 const SQRT5: f64 = 2.236_067_977_499_79;
 
+/// A correlation function the functions here evaluate: the concrete kernels of
+/// [`KernelKind`], without its choice among them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// Matérn ν = 3/2 (the paper's, DiceKriging's default).
+    Matern32,
+    /// Matérn ν = 5/2.
+    Matern52,
+    /// The squared exponential (Gaussian).
+    SquaredExponential,
+}
+
+impl Kernel {
+    /// The kernel a recorded kind names; `None` for [`KernelKind::Selected`], which a
+    /// fit has to resolve.
+    pub fn chosen(kind: KernelKind) -> Option<Kernel> {
+        match kind {
+            KernelKind::Matern32 => Some(Kernel::Matern32),
+            KernelKind::Matern52 => Some(Kernel::Matern52),
+            KernelKind::SquaredExponential => Some(Kernel::SquaredExponential),
+            KernelKind::Selected => None,
+        }
+    }
+}
+
+impl From<Kernel> for KernelKind {
+    fn from(kernel: Kernel) -> KernelKind {
+        match kernel {
+            Kernel::Matern32 => KernelKind::Matern32,
+            Kernel::Matern52 => KernelKind::Matern52,
+            Kernel::SquaredExponential => KernelKind::SquaredExponential,
+        }
+    }
+}
+
 /// The per-dimension factors that turn coordinate differences under length-scales
 /// `theta` into the kernel's scaled distances.
-pub fn scales(kind: KernelKind, theta: &[f64]) -> Vec<f64> {
-    debug_assert_ne!(kind, KernelKind::Selected, "a model holds a chosen kernel");
+pub fn scales(kind: Kernel, theta: &[f64]) -> Vec<f64> {
     let c = match kind {
-        KernelKind::Matern32 | KernelKind::Selected => SQRT3,
-        KernelKind::Matern52 => SQRT5,
-        KernelKind::SquaredExponential => 1.0,
+        Kernel::Matern32 => SQRT3,
+        Kernel::Matern52 => SQRT5,
+        Kernel::SquaredExponential => 1.0,
     };
     theta.iter().map(|t| c / t).collect()
 }
@@ -79,22 +113,22 @@ pub fn exp_neg(s: f64) -> f64 {
 
 /// Correlation of two points whose coordinates were both multiplied by [`scales`].
 #[inline]
-pub fn correlation_between(kind: KernelKind, a: &[f64], b: &[f64]) -> f64 {
+pub fn correlation_between(kind: Kernel, a: &[f64], b: &[f64]) -> f64 {
     correlation_of(kind, a.iter().zip(b).map(|(p, q)| (p - q).abs()))
 }
 
 /// Correlation of two points whose per-dimension distances are `h` (unscaled,
 /// |x − x'|), under the factors `scale` of [`scales`].
 #[inline]
-pub fn correlation(kind: KernelKind, h: &[f64], scale: &[f64]) -> f64 {
+pub fn correlation(kind: Kernel, h: &[f64], scale: &[f64]) -> f64 {
     correlation_of(kind, h.iter().zip(scale).map(|(h, s)| h * s))
 }
 
 /// Correlation from the scaled distances `r`.
 #[inline]
-fn correlation_of(kind: KernelKind, r: impl Iterator<Item = f64>) -> f64 {
+fn correlation_of(kind: Kernel, r: impl Iterator<Item = f64>) -> f64 {
     match kind {
-        KernelKind::Matern32 | KernelKind::Selected => {
+        Kernel::Matern32 => {
             let (mut poly, mut sum) = (1.0, 0.0);
             for r in r {
                 poly *= 1.0 + r;
@@ -102,7 +136,7 @@ fn correlation_of(kind: KernelKind, r: impl Iterator<Item = f64>) -> f64 {
             }
             poly * exp_neg(sum)
         }
-        KernelKind::Matern52 => {
+        Kernel::Matern52 => {
             let (mut poly, mut sum) = (1.0, 0.0);
             for r in r {
                 poly *= 1.0 + r + r * r / 3.0;
@@ -110,7 +144,7 @@ fn correlation_of(kind: KernelKind, r: impl Iterator<Item = f64>) -> f64 {
             }
             poly * exp_neg(sum)
         }
-        KernelKind::SquaredExponential => exp_neg(0.5 * r.map(|r| r * r).sum::<f64>()),
+        Kernel::SquaredExponential => exp_neg(0.5 * r.map(|r| r * r).sum::<f64>()),
     }
 }
 
@@ -123,7 +157,7 @@ pub const ALONG_MAX: usize = 64;
 /// [`correlation_between`] one by one, bit for bit (each point sees the same operations
 /// in the same order); computed along the points, so that the loops vectorise.
 #[inline(always)]
-pub fn correlations_along(kind: KernelKind, points: &[f64], x: &[f64], out: &mut [f64]) {
+pub fn correlations_along(kind: Kernel, points: &[f64], x: &[f64], out: &mut [f64]) {
     let m = out.len();
     assert!(
         m <= ALONG_MAX,
@@ -150,16 +184,16 @@ pub fn correlations_along(kind: KernelKind, points: &[f64], x: &[f64], out: &mut
 /// entry), as in [`correlation_of`], so the values are the same bit for bit.
 #[inline(always)]
 fn correlations_by_dimension<'a>(
-    kind: KernelKind,
+    kind: Kernel,
     rows: impl Iterator<Item = (&'a [f64], f64)>,
     distance: impl Fn(f64, f64) -> f64,
     sum: &mut [f64],
     out: &mut [f64],
 ) {
     match kind {
-        KernelKind::Matern32 | KernelKind::Matern52 | KernelKind::Selected => {
+        Kernel::Matern32 | Kernel::Matern52 => {
             out.fill(1.0);
-            let five_halves = kind == KernelKind::Matern52;
+            let five_halves = kind == Kernel::Matern52;
             for (row, c) in rows {
                 for ((poly, acc), v) in out.iter_mut().zip(sum.iter_mut()).zip(row) {
                     let r = distance(*v, c);
@@ -175,7 +209,7 @@ fn correlations_by_dimension<'a>(
                 *poly *= exp_neg(*acc);
             }
         }
-        KernelKind::SquaredExponential => {
+        Kernel::SquaredExponential => {
             for (row, c) in rows {
                 for (acc, v) in sum.iter_mut().zip(row) {
                     let r = distance(*v, c);
@@ -196,7 +230,7 @@ crate::dense::wide_fn! {
     /// values as [`correlation`] pair by pair, bit for bit (each pair sees the same
     /// operations in the same order); computed along the pairs, so that the loops
     /// vectorise: the likelihood's correlation matrix.
-    pub fn correlations_of_pairs(kind: KernelKind, h: &[f64], scale: &[f64], out: &mut [f64]) {
+    pub fn correlations_of_pairs(kind: Kernel, h: &[f64], scale: &[f64], out: &mut [f64]) {
         let np = out.len();
         assert_eq!(h.len(), np * scale.len(), "distances are not {np} × {}", scale.len());
         if np == 0 {
@@ -212,7 +246,7 @@ crate::dense::wide_fn! {
     /// Σ_p weights[p] · [`dlog_factor`](h_kp · s_k) for each dimension k, the distances
     /// `h` dimension-major as in [`correlations_of_pairs`]: the kernel's part of the
     /// likelihood's gradient in θ (summed in [`crate::dense::dot`]'s fixed order).
-    pub fn weighted_dlog_sums(kind: KernelKind, h: &[f64], scale: &[f64], weights: &[f64]) -> Vec<f64> {
+    pub fn weighted_dlog_sums(kind: Kernel, h: &[f64], scale: &[f64], weights: &[f64]) -> Vec<f64> {
         let np = weights.len();
         assert_eq!(h.len(), np * scale.len(), "distances are not {np} × {}", scale.len());
         if np == 0 {
@@ -223,19 +257,19 @@ crate::dense::wide_fn! {
         for (row, sk) in h.chunks_exact(np).zip(scale) {
             // One loop per kernel, so that each vectorises without a branch inside.
             match kind {
-                KernelKind::Matern32 | KernelKind::Selected => {
+                Kernel::Matern32 => {
                     for (f, hv) in factors.iter_mut().zip(row) {
-                        *f = dlog_factor(KernelKind::Matern32, hv * sk);
+                        *f = dlog_factor(Kernel::Matern32, hv * sk);
                     }
                 }
-                KernelKind::Matern52 => {
+                Kernel::Matern52 => {
                     for (f, hv) in factors.iter_mut().zip(row) {
-                        *f = dlog_factor(KernelKind::Matern52, hv * sk);
+                        *f = dlog_factor(Kernel::Matern52, hv * sk);
                     }
                 }
-                KernelKind::SquaredExponential => {
+                Kernel::SquaredExponential => {
                     for (f, hv) in factors.iter_mut().zip(row) {
-                        *f = dlog_factor(KernelKind::SquaredExponential, hv * sk);
+                        *f = dlog_factor(Kernel::SquaredExponential, hv * sk);
                     }
                 }
             }
@@ -248,11 +282,11 @@ crate::dense::wide_fn! {
 /// θ ∂ln g/∂θ for one dimension at the scaled distance `r` = |x − x'| · s: the factor by
 /// which the correlation's derivative with respect to θ_k is `R · factor / θ_k`.
 #[inline(always)]
-pub fn dlog_factor(kind: KernelKind, r: f64) -> f64 {
+pub fn dlog_factor(kind: Kernel, r: f64) -> f64 {
     match kind {
-        KernelKind::Matern32 | KernelKind::Selected => r * r / (1.0 + r),
-        KernelKind::Matern52 => r * r * (1.0 + r) / (3.0 * (1.0 + r + r * r / 3.0)),
-        KernelKind::SquaredExponential => r * r,
+        Kernel::Matern32 => r * r / (1.0 + r),
+        Kernel::Matern52 => r * r * (1.0 + r) / (3.0 * (1.0 + r + r * r / 3.0)),
+        Kernel::SquaredExponential => r * r,
     }
 }
 
@@ -260,26 +294,26 @@ pub fn dlog_factor(kind: KernelKind, r: f64) -> f64 {
 mod tests {
     use super::*;
 
-    const KINDS: [KernelKind; 3] = [
-        KernelKind::Matern32,
-        KernelKind::Matern52,
-        KernelKind::SquaredExponential,
+    const KINDS: [Kernel; 3] = [
+        Kernel::Matern32,
+        Kernel::Matern52,
+        Kernel::SquaredExponential,
     ];
 
     /// The textbook forms, written from the length-scales directly.
-    fn reference(kind: KernelKind, h: &[f64], theta: &[f64]) -> f64 {
+    fn reference(kind: Kernel, h: &[f64], theta: &[f64]) -> f64 {
         h.iter()
             .zip(theta)
             .map(|(h, t)| match kind {
-                KernelKind::Matern32 | KernelKind::Selected => {
+                Kernel::Matern32 => {
                     let r = SQRT3 * h / t;
                     (1.0 + r) * (-r).exp()
                 }
-                KernelKind::Matern52 => {
+                Kernel::Matern52 => {
                     let r = SQRT5 * h / t;
                     (1.0 + r + r * r / 3.0) * (-r).exp()
                 }
-                KernelKind::SquaredExponential => (-0.5 * (h / t).powi(2)).exp(),
+                Kernel::SquaredExponential => (-0.5 * (h / t).powi(2)).exp(),
             })
             .product()
     }

@@ -340,7 +340,7 @@ impl Optimizer {
                 }
             }
         };
-        let settings = self.config.gp.with_kernel(kernel);
+        let settings = self.config.gp.with_kernel(kernel.into());
         let gp = Gp::refine(&kx, &ky, &settings, &hyper, schedule.refine_iters)?;
         Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp))
     }
@@ -639,7 +639,7 @@ impl Optimizer {
                 x.push(p.clone());
                 y.push(lie);
             }
-            let settings = self.config.gp.with_kernel(gp.kernel());
+            let settings = self.config.gp.with_kernel(gp.kernel().into());
             gp = Gp::conditioned(&x, &y, &settings, gp.hyper().clone())?;
             gp = gp.with_prior_mean(prior.clone());
         }

@@ -110,7 +110,7 @@ pub(crate) struct AnchorFit {
     /// The fitted hyper-parameters.
     pub hyper: Hyper,
     /// The kernel they belong to (the one selected, when the settings select).
-    pub kernel: engram_events::KernelKind,
+    pub kernel: crate::kernel::Kernel,
 }
 
 #[cfg(test)]

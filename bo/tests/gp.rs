@@ -3,6 +3,7 @@
 use engram_bo::gp::{
     log_likelihood_with, Gp, GpError, GpSettings, Hyper, Variance, SELECTED_AMONG,
 };
+use engram_bo::kernel::Kernel;
 use engram_bo::rng::Rng;
 use engram_events::KernelKind;
 
@@ -291,14 +292,9 @@ fn a_selected_kernel_is_the_fit_of_highest_posterior() {
         };
         let fit_rng = Rng::new(5);
         let selected = Gp::fit(&x, y, &settings, &mut fit_rng.clone()).unwrap();
-        assert_ne!(
-            selected.kernel(),
-            KernelKind::Selected,
-            "a fit holds a concrete kernel"
-        );
         let mut best = f64::NEG_INFINITY;
         for kernel in SELECTED_AMONG {
-            let one = settings.with_kernel(kernel);
+            let one = settings.with_kernel(kernel.into());
             let gp = Gp::fit(&x, y, &one, &mut fit_rng.clone()).unwrap();
             let posterior = log_posterior(&x, y, &one, gp.hyper());
             if kernel == selected.kernel() {
@@ -310,7 +306,7 @@ fn a_selected_kernel_is_the_fit_of_highest_posterior() {
         let own = log_posterior(
             &x,
             y,
-            &settings.with_kernel(selected.kernel()),
+            &settings.with_kernel(selected.kernel().into()),
             selected.hyper(),
         );
         assert!(
@@ -320,7 +316,7 @@ fn a_selected_kernel_is_the_fit_of_highest_posterior() {
         chosen.push(selected.kernel());
     }
     // A smooth noiseless function is no Matérn 3/2's: selection must be able to move.
-    assert_ne!(chosen[0], KernelKind::Matern32, "chosen: {chosen:?}");
+    assert_ne!(chosen[0], Kernel::Matern32, "chosen: {chosen:?}");
 }
 
 #[test]
