@@ -22,6 +22,12 @@ model's mean + 1 sd over the whole box from that point (its own rule, `rec=box1`
 (process time of the method's own process, model fit and acquisition included: the
 peers' median over their proposals, Engram's whole process over its 50 proposals), one
 thread per method (torch and the BLAS libraries are limited to one).
+
+Counts: where the value is a success rate (`success9`, the cell), Engram is told the
+attempts and successes behind it, as the cell's evaluator reports them (its default
+engine models their binomial noise; `engram:noise=prior` ignores them); the peers are
+told the value only, and `botorch+counts` / `botorch_rs+counts` are BoTorch and
+botorch-rust given the same counts as a known noise variance (`train_Yvar`).
 """
 import argparse
 import functools
@@ -160,6 +166,10 @@ class Cell:
         self.trial = 0
 
     def success(self, unit):
+        return self.counted_success(unit)[0]
+
+    def counted_success(self, unit):
+        """The success rate of one trial, with its (attempts, successes)."""
         lows, highs = cell_space()
         params = [lo + (hi - lo) * min(1.0, max(0.0, float(u))) for u, lo, hi in zip(unit, lows, highs)]
         self.p.stdin.write(json.dumps({"trial": self.trial, "params": params}) + "\n")
@@ -168,7 +178,7 @@ class Cell:
         reply = json.loads(self.p.stdout.readline())
         if "score" not in reply:
             raise RuntimeError(f"the cell refused a trial: {reply}")
-        return reply["score"] / 100.0
+        return reply["score"] / 100.0, (reply["attempts"], reply["successes"])
 
     def close(self):
         self.p.stdin.close()
@@ -184,7 +194,11 @@ class CellProblem:
         self.cell = Cell(self.part, 1000 + seed)
 
     def observe(self, x):
-        return -self.cell.success(x)
+        return self.observe_counted(x)[0]
+
+    def observe_counted(self, x):
+        rate, counts = self.cell.counted_success(x)
+        return -rate, counts
 
     def regret(self, x):
         self.cell.close()
@@ -214,11 +228,16 @@ class Problem:
         self.rng = random.Random(zlib.crc32(f"{name}/{noise:.6f}/{seed}".encode()))
 
     def observe(self, x):
+        return self.observe_counted(x)[0]
+
+    def observe_counted(self, x):
+        """The observed value, with (attempts, successes) when it is a success rate."""
         x = [min(1.0, max(0.0, float(v))) for v in x]
         if self.binomial:
             p = -self.f(x)
-            return -sum(self.rng.random() < p for _ in range(15)) / 15
-        return self.f(x) + self.rng.gauss(0, self.sd)
+            successes = sum(self.rng.random() < p for _ in range(15))
+            return -successes / 15, (15, successes)
+        return self.f(x) + self.rng.gauss(0, self.sd), None
 
     def regret(self, x):
         return self.f([min(1.0, max(0.0, float(v))) for v in x]) - self.fmin
@@ -230,7 +249,7 @@ ENGRAM_EXE = os.path.join(ROOT, "target", "release", "examples", "ask_tell")
 
 def run_engram(problem, seed, variant):
     exe = os.environ.get("ENGRAM_ASK_TELL", ENGRAM_EXE)
-    return run_line_protocol([exe, str(problem.dim), str(seed), variant], problem)
+    return run_line_protocol([exe, str(problem.dim), str(seed), variant], problem, counted=True)
 
 
 def run_hebo(problem, seed):
@@ -239,9 +258,10 @@ def run_hebo(problem, seed):
                              problem)
 
 
-def run_line_protocol(command, problem):
+def run_line_protocol(command, problem, counted=False):
     """Drives a method in its own process: it prints `x v1 … vd`, gets the observed value
-    back, and ends with `rec v1 … vd`, its recommendation."""
+    back (`counted`: followed by `ATTEMPTS SUCCESSES` where it is a success rate), and
+    ends with `rec v1 … vd`, its recommendation."""
     p = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1)
     while True:
         line = p.stdout.readline().split()
@@ -260,7 +280,9 @@ def run_line_protocol(command, problem):
             if told[:1] == ["cpu"]:
                 return x, float(told[1])
             return x, (usage.ru_utime + usage.ru_stime) / N_INFILL
-        p.stdin.write(f"{problem.observe(x)!r}\n")
+        value, counts = problem.observe_counted(x)
+        told = f"{value!r} {counts[0]} {counts[1]}" if counted and counts else repr(value)
+        p.stdin.write(told + "\n")
         p.stdin.flush()
 
 
@@ -339,7 +361,7 @@ def run_optuna(problem, seed):
     return [best[f"x{k}"] for k in range(problem.dim)], statistics.median(cpu)
 
 
-def run_botorch(problem, seed):
+def run_botorch(problem, seed, counted=False):
     from botorch.acquisition.logei import qLogNoisyExpectedImprovement
     from botorch.fit import fit_gpytorch_mll
     from botorch.models import SingleTaskGP
@@ -348,10 +370,10 @@ def run_botorch(problem, seed):
     from botorch.utils.sampling import draw_sobol_samples
     from gpytorch.mlls import ExactMarginalLogLikelihood
     return botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
-                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood)
+                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood, counted)
 
 
-def run_botorch_rs(problem, seed):
+def run_botorch_rs(problem, seed, counted=False):
     """botorch-rust: BoTorch's API in Rust (`botorch_rs`), the same loop as `run_botorch`."""
     from botorch_rs.acquisition import qLogNoisyExpectedImprovement
     from botorch_rs.fit import fit_gpytorch_mll
@@ -361,20 +383,36 @@ def run_botorch_rs(problem, seed):
     from botorch_rs.optim import optimize_acqf
     from botorch_rs.utils.sampling import draw_sobol_samples
     return botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
-                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood)
+                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood, counted)
 
 
 def botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
-                 optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood):
+                 optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood, counted=False):
+    """BoTorch's loop; `counted`: a success rate's model is given its known noise
+    (`train_Yvar` = p̂(1 − p̂)/attempts, p̂ = (s + ½)/(attempts + 1), Engram's estimate),
+    what a BoTorch user told the counts would do."""
     import torch
     torch.manual_seed(seed)
     dtype = torch.double
     bounds = torch.stack([torch.zeros(problem.dim, dtype=dtype), torch.ones(problem.dim, dtype=dtype)])
     X = draw_sobol_samples(bounds, n=N_INIT, q=1, seed=seed).squeeze(1)
-    Y = torch.tensor([[-problem.observe(x.tolist())] for x in X], dtype=dtype)  # BoTorch maximises
+    Yvar = []
+
+    def observe(x):
+        value, counts = problem.observe_counted(x)
+        if counted:
+            if not counts:
+                raise ValueError(f"{problem.name} reports no counts")
+            a, s = counts
+            p = (s + 0.5) / (a + 1)
+            Yvar.append([p * (1 - p) / a])
+        return -value  # BoTorch maximises
+
+    Y = torch.tensor([[observe(x.tolist())] for x in X], dtype=dtype)
 
     def fit(X, Y):
-        model = SingleTaskGP(X, Y, outcome_transform=Standardize(m=1))
+        extra = {"train_Yvar": torch.tensor(Yvar, dtype=dtype)} if counted else {}
+        model = SingleTaskGP(X, Y, outcome_transform=Standardize(m=1), **extra)
         fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
         return model
 
@@ -385,7 +423,7 @@ def botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, 
         acq = qLogNoisyExpectedImprovement(model, X_baseline=X, prune_baseline=True)
         cand, _ = optimize_acqf(acq, bounds=bounds, q=1, num_restarts=10, raw_samples=512)
         cpu.append(time.process_time() - t)
-        y = -problem.observe(cand[0].tolist())
+        y = observe(cand[0].tolist())
         X = torch.cat([X, cand])
         Y = torch.cat([Y, torch.tensor([[y]], dtype=dtype)])
     model = fit(X, Y)
@@ -464,11 +502,13 @@ def run_one(job):
         x, cpu = run_engram(problem, seed, "eqi")
     elif method.startswith("engram:"):  # an ablation: engram:KNOB;KNOB (see ask_tell.rs)
         x, cpu = run_engram(problem, seed, method.split(":", 1)[1].replace(";", ","))
+    elif method.endswith("+counts"):  # BoTorch told the success rates' counts
+        x, cpu = globals()["run_" + method.removesuffix("+counts")](problem, seed, counted=True)
     else:
         x, cpu = globals()["run_" + method](problem, seed)
     return {"function": name, "noise": noise, "method": method, "seed": seed,
             "regret": problem.regret(x), "cpu_per_proposal": cpu, "wall": time.time() - t,
-            "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method, "")}
+            "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method.removesuffix("+counts"), "")}
 
 
 def regrets(rows, name, noise, method):

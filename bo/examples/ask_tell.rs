@@ -12,13 +12,16 @@
 //! (ML or MAP fit), `screen=N` (random candidates screened for the criterion's maximiser's
 //! starts), `restarts=N`, `evals=N` (CMA-ES), `theta_max=V`, `kernel=m32|m52|se|select` (default: `select` under the
 //! confidence bound, Matérn 3/2 under the other criteria, as `engram optimize`), `beta=B`,
-//! `refit=every`, `growth=G`, `refine=N`, `local_max=N` (model schedule). With `paper`,
+//! `refit=every`, `growth=G`, `refine=N`, `local_max=N` (model schedule),
+//! `noise=reported|prior` (whether fits are told the noise of counted success rates;
+//! default: reported under the confidence bound). With `paper`,
 //! the fit, maximiser and schedule knobs are ignored (it is the paper's engine as
 //! `--paper-compat` runs it); the criterion, kernel and β knobs still apply.
 //!
 //! Protocol (minimisation, points in the unit cube, one line each way):
 //! the process prints `x v1 v2 … vd`, the harness answers with the observed value (or
-//! `nan` for a failed evaluation); once the search phases are spent the process prints
+//! `nan` for a failed evaluation), followed by `ATTEMPTS SUCCESSES` where the value is
+//! a success rate over counted attempts; once the search phases are spent the process prints
 //! `rec v1 … vd`, its recommendation (the point its final evaluations would re-score),
 //! and exits.
 
@@ -99,6 +102,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "local_max" => schedule.local_max = Some(value.parse()?),
             "warp" if value == "yj" => builder = builder.warp(OutputWarp::YeoJohnson),
             "warp" if value == "none" => builder = builder.warp(OutputWarp::None),
+            "noise" if value == "reported" => builder = builder.reported_noise(true),
+            "noise" if value == "prior" => builder = builder.reported_noise(false),
             _ => return Err(format!("unknown knob {knob:?}; {usage}").into()),
         }
     }
@@ -129,11 +134,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         writeln!(out, "{}", line("x", &p.unit))?;
         out.flush()?;
         let answer = input.next().ok_or("the harness closed the pipe")??;
-        let value: f64 = answer.trim().parse()?;
-        let evaluation = if value.is_finite() {
-            Evaluation::score(value)
-        } else {
-            Evaluation::failed("not finite")
+        let mut fields = answer.split_whitespace();
+        let value: f64 = fields.next().ok_or("an empty answer")?.parse()?;
+        let counts: Vec<u32> = fields.map(str::parse).collect::<Result<_, _>>()?;
+        let evaluation = match counts[..] {
+            _ if !value.is_finite() => Evaluation::failed("not finite"),
+            [] => Evaluation::score(value),
+            [attempts, successes] => Evaluation::Score {
+                score: value,
+                attempts,
+                successes,
+            },
+            _ => return Err(format!("answer {answer:?}: VALUE [ATTEMPTS SUCCESSES]").into()),
         };
         opt.tell(p.iteration, &evaluation)?;
     }

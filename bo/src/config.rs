@@ -93,6 +93,7 @@ pub struct BoConfig {
     pub(crate) schedule: ModelSchedule,
     pub(crate) warp: OutputWarp,
     pub(crate) recommend: Option<Recommend>,
+    pub(crate) reported_noise: Option<bool>,
 }
 
 /// Where the recommendation (the point the final phase re-evaluates) is looked for.
@@ -151,6 +152,7 @@ impl BoConfig {
                 schedule: ModelSchedule::default(),
                 warp: OutputWarp::None,
                 recommend: None,
+                reported_noise: None,
             },
         }
     }
@@ -164,6 +166,15 @@ impl BoConfig {
             InfillKind::ConfidenceBound => Recommend::Box { sd_weight: 1.0 },
             _ => Recommend::Evaluated,
         })
+    }
+
+    /// Whether a fit is told the noise the evaluator's counts imply (scores that are
+    /// success rates over counted attempts, [`crate::noise`]): as set, or by default for
+    /// the confidence bound — Engram's engine — and not for the paper's criteria, whose
+    /// runs (and `engram life`'s transfer results) were measured without it.
+    pub fn reported_noise(&self) -> bool {
+        self.reported_noise
+            .unwrap_or(self.infill == InfillKind::ConfidenceBound)
     }
 
     /// The configuration a `RunStarted` event records (engine settings at defaults).
@@ -345,6 +356,12 @@ impl BoConfigBuilder {
     /// Where the recommendation is looked for (default: [`BoConfig::recommend`]).
     pub fn recommend(mut self, recommend: Recommend) -> Self {
         self.config.recommend = Some(recommend);
+        self
+    }
+    /// Whether fits are told the noise the evaluator's counts imply (default:
+    /// [`BoConfig::reported_noise`]).
+    pub fn reported_noise(mut self, reported: bool) -> Self {
+        self.config.reported_noise = Some(reported);
         self
     }
 

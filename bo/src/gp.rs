@@ -76,7 +76,27 @@ pub struct GpSettings {
     pub prior: HyperPrior,
     /// Whether the process variance is estimated (profiled out, DiceKriging) or fixed.
     pub variance: Variance,
+    /// The observations' noise variance where the evaluator knows it (in the units of
+    /// y; [`crate::noise::binomial_variance`]): the prior's noise share is then centred
+    /// on the share it implies, ln-variance [`KNOWN_SHARE_LOG_VARIANCE`], instead of
+    /// LogN(−4, 1). Data, not a setting: the optimiser sets it per fit. No effect under
+    /// the flat prior.
+    pub noise_variance: Option<f64>,
 }
+
+/// The log-normal of the noise share 1 − α, (location, variance) of its logarithm,
+/// without a known noise (BoTorch's LogN(−4, 1) on the noise variance).
+const NOISE_SHARE_PRIOR: (f64, f64) = (-4.0, 1.0);
+
+/// Variance of the log noise share around a known noise's (sd 0.2: within ±50 % at
+/// two sd), wide enough for a model that does not fit the data exactly.
+pub const KNOWN_SHARE_LOG_VARIANCE: f64 = 0.04;
+
+/// Bounds on the share a known noise implies (of the data's sample variance): the
+/// noise of a few points can exceed their spread.
+const KNOWN_SHARE_MIN: f64 = 1e-4;
+/// See [`KNOWN_SHARE_MIN`].
+const KNOWN_SHARE_MAX: f64 = 0.9;
 
 /// The kernels a [`KernelKind::Selected`] fit chooses among, in the order it tries them
 /// (a tie keeps the first).
@@ -137,6 +157,12 @@ impl HyperPrior {
 
     /// ln p(θ, α) up to a constant, with its gradient (∂/∂θ, ∂/∂α).
     pub fn log_density(self, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
+        self.log_density_noise(hyper, NOISE_SHARE_PRIOR)
+    }
+
+    /// [`Self::log_density`] with the noise share's log-normal at `(location, variance)`
+    /// of its logarithm.
+    fn log_density_noise(self, hyper: &Hyper, noise: (f64, f64)) -> (f64, Vec<f64>, f64) {
         match self {
             HyperPrior::Flat => (0.0, vec![0.0; hyper.theta.len()], 0.0),
             HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
@@ -150,7 +176,7 @@ impl HyperPrior {
                     g.push((-z / var - 1.0) / t);
                 }
                 let share = (1.0 - hyper.alpha).max(1e-300);
-                let (n_loc, n_var) = (-4.0, 1.0);
+                let (n_loc, n_var) = noise;
                 let z = share.ln() - n_loc;
                 let jacobian = if self == HyperPrior::DimensionScaled {
                     1.0
@@ -178,6 +204,7 @@ impl Default for GpSettings {
             iters_max: 60,
             prior: HyperPrior::DimensionScaled,
             variance: Variance::Profiled,
+            noise_variance: None,
         }
     }
 }
@@ -450,6 +477,8 @@ pub fn log_likelihood_with(
 struct Fitting<'a> {
     /// The kernel of `settings`, chosen.
     kernel: Kernel,
+    /// The noise share's prior (location, variance of its logarithm).
+    noise: (f64, f64),
     pairs: Pairs,
     ys: Vec<f64>,
     d: usize,
@@ -496,7 +525,7 @@ impl Fitting<'_> {
         let hyper = self.decode(eta);
         let (ll, mut g_theta, mut g_alpha) =
             likelihood_and_gradient(&self.pairs, &self.ys, self.kernel, s.variance, &hyper)?;
-        let (lp, gp_theta, gp_alpha) = self.settings.prior.log_density(&hyper);
+        let (lp, gp_theta, gp_alpha) = self.settings.prior.log_density_noise(&hyper, self.noise);
         g_theta.iter_mut().zip(&gp_theta).for_each(|(g, p)| *g += p);
         g_alpha += gp_alpha;
         let mut grad = Vec::with_capacity(d + 1);
@@ -514,7 +543,7 @@ impl Fitting<'_> {
         let hyper = self.decode(eta);
         let s = self.settings;
         factor(&self.pairs, &self.ys, self.kernel, s.variance, &hyper).map_or(f64::INFINITY, |f| {
-            -(f.log_likelihood + self.settings.prior.log_density(&hyper).0)
+            -(f.log_likelihood + self.settings.prior.log_density_noise(&hyper, self.noise).0)
         })
     }
 
@@ -632,8 +661,18 @@ impl Gp {
         let d = check(x, y)?;
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let pairs = Pairs::new(&flat, x.len(), d);
-        let (ys, _, _) = standardise(y);
+        let (ys, _, sd) = standardise(y);
+        let noise = match settings.noise_variance {
+            Some(tau2) if tau2 > 0.0 && tau2.is_finite() => (
+                (tau2 / (sd * sd))
+                    .clamp(KNOWN_SHARE_MIN, KNOWN_SHARE_MAX)
+                    .ln(),
+                KNOWN_SHARE_LOG_VARIANCE,
+            ),
+            _ => NOISE_SHARE_PRIOR,
+        };
         Ok(Fitting {
+            noise,
             kernel,
             pairs,
             ys,

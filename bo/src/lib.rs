@@ -42,6 +42,7 @@ pub mod gp;
 pub mod kernel;
 pub mod lbfgs;
 pub mod lhs;
+pub mod noise;
 pub mod normal;
 pub mod optimizer;
 pub mod prior;

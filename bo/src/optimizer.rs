@@ -11,12 +11,13 @@ use engram_events::{Direction, Evaluation, InfillKind, Phase, TrialEvaluated};
 use super::acquisition::{Acquisition, Criterion};
 use super::cmaes;
 use super::config::{BatchStrategy, BoConfig, Recommend};
-use super::gp::{Gp, GpError};
+use super::gp::{Gp, GpError, GpSettings};
 use super::lhs::maximin_lhs;
+use super::noise::{binomial_variance, Counts};
 use super::prior::{data_weight, fit_source, PriorMean};
 use super::rng::{Purpose, Rng};
 use super::schedule::AnchorFit;
-use super::warp::Warp;
+use super::warp::{OutputWarp, Warp};
 
 /// What went wrong between the optimiser and its caller.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -85,6 +86,18 @@ pub struct Observation {
     pub unit: Vec<f64>,
     /// Score, or `None` if the evaluation failed.
     pub score: Option<f64>,
+    /// The attempts behind the score, where the evaluator counts them.
+    pub counts: Counts,
+}
+
+/// The run's successful observations before the final phase, in iteration order: what
+/// its models are fitted on.
+struct ModelData {
+    its: Vec<u32>,
+    x: Vec<Vec<f64>>,
+    /// Minimisation values.
+    y: Vec<f64>,
+    counts: Vec<Counts>,
 }
 
 /// The run's recommendation: the evaluated point with the best posterior mean.
@@ -249,22 +262,42 @@ impl Optimizer {
         }
     }
 
-    /// Successful observations before the final phase, in iteration order, as
-    /// (iterations, points, minimisation values).
-    fn model_data(&self) -> (Vec<u32>, Vec<Vec<f64>>, Vec<f64>) {
+    /// Successful observations before the final phase, in iteration order.
+    fn model_data(&self) -> ModelData {
         let mut told: Vec<&Observation> = self
             .observations
             .iter()
             .filter(|o| o.phase != Phase::Final && o.score.is_some())
             .collect();
         told.sort_by_key(|o| o.iteration);
-        let mut out = (Vec::new(), Vec::new(), Vec::new());
+        let mut out = ModelData {
+            its: Vec::new(),
+            x: Vec::new(),
+            y: Vec::new(),
+            counts: Vec::new(),
+        };
         for o in told {
-            out.0.push(o.iteration);
-            out.1.push(o.unit.clone());
-            out.2.push(self.to_min(o.score.unwrap_or_default()));
+            out.its.push(o.iteration);
+            out.x.push(o.unit.clone());
+            out.y.push(self.to_min(o.score.unwrap_or_default()));
+            out.counts.push(o.counts);
         }
         out
+    }
+
+    /// The GP settings of a fit to minimisation values `y` with `counts` behind them:
+    /// the run's, told the noise the counts imply where the run uses it (the values
+    /// unwarped, every one a counted success rate).
+    fn fit_settings(&self, y: &[f64], counts: &[Counts]) -> GpSettings {
+        let known = self.config.reported_noise() && self.config.warp == OutputWarp::None;
+        GpSettings {
+            noise_variance: if known {
+                binomial_variance(y, counts)
+            } else {
+                None
+            },
+            ..self.config.gp.clone()
+        }
     }
 
     /// The values a model of data `x`, `y` is fitted on: with a transfer prior (its
@@ -291,22 +324,22 @@ impl Optimizer {
         )
     }
 
-    /// The model of the proposals on data `x`, `y` (iterations `its`), by the run's
-    /// schedule: a full fit, or a few steps from the anchor's fit; on the kept points,
-    /// with the transfer prior (if any) as its mean. Returns the model, the points it
-    /// holds and their residuals from the prior.
+    /// The model of the proposals on the run's `data`, by the run's schedule: a full
+    /// fit, or a few steps from the anchor's fit; on the kept points, with the transfer
+    /// prior (if any) as its mean. Returns the model, the points it holds and their
+    /// residuals from the prior.
     fn proposal_model(
         &mut self,
-        its: &[u32],
-        x: &[Vec<f64>],
-        y: &[f64],
+        data: &ModelData,
         rng: &mut Rng,
     ) -> Result<ModelOnPoints, GpError> {
+        let (its, x, y) = (&data.its, &data.x, &data.y);
         let schedule = self.config.schedule;
+        let settings = self.fit_settings(y, &data.counts);
         let (prior, r, warp) = self.residuals(x, y);
         let (kx, ky) = schedule.kept(x, &r);
         let Some(a) = schedule.anchor(x.len()) else {
-            let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
+            let gp = Gp::fit(&kx, &ky, &settings, rng)?;
             return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
         };
         let cached = self
@@ -322,7 +355,8 @@ impl Optimizer {
                 let (_, pr, _) = self.residuals(&x[..a], &y[..a]);
                 let (px, py) = schedule.kept(&x[..a], &pr);
                 let mut anchor_rng = Rng::stream(self.config.seed, Purpose::AnchorFit, a as u64);
-                match Gp::fit(&px, &py, &self.config.gp, &mut anchor_rng) {
+                let prefix = self.fit_settings(&y[..a], &data.counts[..a]);
+                match Gp::fit(&px, &py, &prefix, &mut anchor_rng) {
                     Ok(gp) => {
                         self.anchor = Some(AnchorFit {
                             iterations: its[..a].to_vec(),
@@ -334,13 +368,13 @@ impl Optimizer {
                     // A degenerate prefix (constant scores, say): fit the data in full
                     // rather than fall back to random points until the next anchor.
                     Err(_) => {
-                        let gp = Gp::fit(&kx, &ky, &self.config.gp, rng)?;
+                        let gp = Gp::fit(&kx, &ky, &settings, rng)?;
                         return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
                     }
                 }
             }
         };
-        let settings = self.config.gp.with_kernel(kernel.into());
+        let settings = settings.with_kernel(kernel.into());
         let gp = Gp::refine(&kx, &ky, &settings, &hyper, schedule.refine_iters)?;
         Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp))
     }
@@ -402,11 +436,23 @@ impl Optimizer {
             .pending
             .remove(&iteration)
             .ok_or(BoError::NotPending(iteration))?;
+        let counts = match evaluation {
+            Evaluation::Score {
+                attempts,
+                successes,
+                ..
+            } => Counts {
+                attempts: *attempts,
+                successes: *successes,
+            },
+            Evaluation::Failed(_) => Counts::default(),
+        };
         self.observations.push(Observation {
             iteration,
             phase: self.phase_of(iteration),
             unit,
             score: evaluation.value(),
+            counts,
         });
         Ok(())
     }
@@ -453,19 +499,20 @@ impl Optimizer {
     /// The model of the recommendation and the points it holds (all of them up to the
     /// schedule's cap); `None` with fewer than two scored points.
     fn final_model(&self) -> Result<Option<FinalModel>, BoError> {
-        let (_, x, y) = self.model_data();
-        self.final_model_on(&x, &y)
+        self.final_model_on(&self.model_data())
     }
 
-    /// [`Optimizer::final_model`] on the run's data `x`, `y` (of `model_data`).
-    fn final_model_on(&self, x: &[Vec<f64>], y: &[f64]) -> Result<Option<FinalModel>, BoError> {
+    /// [`Optimizer::final_model`] on the run's `data`.
+    fn final_model_on(&self, data: &ModelData) -> Result<Option<FinalModel>, BoError> {
+        let (x, y) = (&data.x, &data.y);
         if x.len() < 2 {
             return Ok(None);
         }
         let (prior, r, warp) = self.residuals(x, y);
         let (kx, ky) = self.config.schedule.kept(x, &r);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
-        let gp = Gp::fit(&kx, &ky, &self.config.gp, &mut rng)?;
+        let settings = self.fit_settings(y, &data.counts);
+        let gp = Gp::fit(&kx, &ky, &settings, &mut rng)?;
         Ok(Some((gp.with_prior_mean(prior.clone()), kx, warp)))
     }
 
@@ -485,8 +532,8 @@ impl Optimizer {
         if let Some(r) = &self.recommendation {
             return Ok(r.clone());
         }
-        let (_, x, y) = self.model_data();
-        let rec = match self.final_model_on(&x, &y)? {
+        let data = self.model_data();
+        let rec = match self.final_model_on(&data)? {
             // Among the points the model holds.
             Some((gp, x, warp)) => {
                 let means = gp.predict_many(&x);
@@ -533,7 +580,8 @@ impl Optimizer {
             }
             None => Recommendation {
                 // Without a model: the best observed point, or the design's first.
-                unit: y
+                unit: data
+                    .y
                     .iter()
                     .enumerate()
                     .min_by(|a, b| a.1.total_cmp(b.1))
@@ -544,7 +592,7 @@ impl Optimizer {
                                 .cloned()
                                 .unwrap_or_else(|| vec![0.5; self.config.dim])
                         },
-                        |(i, _)| x[i].clone(),
+                        |(i, _)| data.x[i].clone(),
                     ),
                 predicted: None,
             },
@@ -605,18 +653,19 @@ impl Optimizer {
     /// criterion by CMA-ES starting from the best point so far.
     fn infill_point(&mut self, it: u32) -> Result<(Vec<f64>, Option<f64>), BoError> {
         let mut rng = Rng::stream(self.config.seed, Purpose::Proposal, u64::from(it));
-        let (its, x, y) = self.model_data();
+        let data = self.model_data();
         let d = self.config.dim;
-        if x.len() < 2 {
+        if data.x.len() < 2 {
             return Ok(((0..d).map(|_| rng.uniform()).collect(), None));
         }
-        let best = y
+        let best = data
+            .y
             .iter()
             .enumerate()
             .min_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(i, _)| x[i].clone())
+            .map(|(i, _)| data.x[i].clone())
             .unwrap_or_else(|| vec![0.5; d]);
-        let (mut gp, mut x, mut y, warp) = match self.proposal_model(&its, &x, &y, &mut rng) {
+        let (mut gp, mut x, mut y, warp) = match self.proposal_model(&data, &mut rng) {
             Ok(model) => model,
             // No usable model (degenerate data): explore at random rather than stop.
             Err(_) => return Ok(((0..d).map(|_| rng.uniform()).collect(), None)),

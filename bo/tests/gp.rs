@@ -337,3 +337,43 @@ fn conditioning_needs_a_chosen_kernel() {
     assert!(matches!(err, GpError::KernelNotChosen), "{err}");
     assert!(log_likelihood_with(&x, &y, &settings, &hyper).is_none());
 }
+
+#[test]
+fn a_known_noise_centres_the_fitted_noise_share() {
+    // Noise sd 0.3 on a smooth function of 3 variables, 30 points: told the noise
+    // variance, the fit's noise share sits near the share it implies.
+    let mut rng = Rng::new(21);
+    let x = uniform_points(&mut rng, 30, 3);
+    let y: Vec<f64> = x
+        .iter()
+        .map(|p| (3.0 * p[0]).sin() + p[1] * p[2] + 0.3 * rng.normal())
+        .collect();
+    let mean = y.iter().sum::<f64>() / y.len() as f64;
+    let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (y.len() - 1) as f64;
+    let implied = 0.09 / var;
+    let told = GpSettings {
+        noise_variance: Some(0.09),
+        ..GpSettings::default()
+    };
+    let gp = Gp::fit(&x, &y, &told, &mut Rng::new(4)).unwrap();
+    let share = 1.0 - gp.hyper().alpha;
+    assert!(
+        (share / implied).ln().abs() < 0.5,
+        "share {share} vs implied {implied}"
+    );
+    // A non-finite or non-positive variance is no knowledge: the default prior's fit.
+    let default = Gp::fit(&x, &y, &GpSettings::default(), &mut Rng::new(4)).unwrap();
+    // Untold, the same data leave the share near the prior's mode, e⁻⁵: at 30 points
+    // the likelihood barely tells noise from signal, so the prior decides (what the
+    // known noise is for).
+    let untold = 1.0 - default.hyper().alpha;
+    assert!(untold < implied / 4.0, "untold share {untold}");
+    for unknown in [0.0, -1.0, f64::NAN] {
+        let settings = GpSettings {
+            noise_variance: Some(unknown),
+            ..GpSettings::default()
+        };
+        let gp = Gp::fit(&x, &y, &settings, &mut Rng::new(4)).unwrap();
+        assert_eq!(gp.hyper(), default.hyper(), "{unknown}");
+    }
+}

@@ -392,3 +392,86 @@ fn a_box_recommendation_is_no_worse_by_its_own_measure_than_the_evaluated_one() 
         assert!(branin(&boxed.unit) < 5.0, "seed {seed}: {:?}", boxed.unit);
     }
 }
+
+/// Successes out of 15 grasps at `u`, from a peaked success probability: what the cell's
+/// evaluator reports, as a percentage with its counts (`counted`) or as a bare score.
+fn grasps(u: &[f64], rng: &mut Rng, counted: bool) -> Evaluation {
+    let d2: f64 = u.iter().map(|v| (v - 0.35).powi(2)).sum();
+    let p = 0.9 * (-6.0 * d2).exp();
+    let successes = (0..15).filter(|_| rng.uniform() < p).count() as u32;
+    let score = 100.0 * f64::from(successes) / 15.0;
+    if counted {
+        Evaluation::Score {
+            score,
+            attempts: 15,
+            successes,
+        }
+    } else {
+        Evaluation::score(score)
+    }
+}
+
+#[test]
+fn counted_scores_tell_the_engine_their_noise_and_resume_the_same() {
+    let engine = |reported: Option<bool>| {
+        let builder = BoConfig::builder(3)
+            .budget(Budget {
+                init: 10,
+                infill: 20,
+                final_evals: 3,
+            })
+            .seed(5)
+            .infill(InfillKind::ConfidenceBound)
+            .kernel(engram_bo::engine_kernel(InfillKind::ConfidenceBound));
+        match reported {
+            Some(r) => builder.reported_noise(r),
+            None => builder,
+        }
+        .build()
+        .unwrap()
+    };
+    assert!(engine(None).reported_noise(), "the engine's default");
+    let run = |config: BoConfig, counted: bool| {
+        let mut opt = Optimizer::new(config);
+        let (mut rng, mut log, mut trials) = (Rng::new(3), Vec::new(), Vec::new());
+        while let Some(p) = opt.ask().unwrap() {
+            let e = grasps(&p.unit, &mut rng, counted);
+            opt.tell(p.iteration, &e).unwrap();
+            let mut trial = as_trial(0, &p, e.value());
+            if let Evaluation::Score {
+                attempts,
+                successes,
+                ..
+            } = e
+            {
+                (trial.attempts, trial.successes) = (attempts, successes);
+            }
+            trials.push(trial);
+            log.push(p);
+        }
+        (log, trials)
+    };
+    let (told, trials) = run(engine(None), true);
+    let (bare, _) = run(engine(None), false);
+    let (ignored, _) = run(engine(Some(false)), true);
+    // The counts change the fits (and so the proposals after the design); a run that
+    // does not use them is the run that was never told them, bit for bit.
+    assert_eq!(told[..10], bare[..10]);
+    assert_ne!(told, bare, "the counts' noise changed no proposal");
+    assert_eq!(ignored, bare);
+    // A resumed run replays the counts from the trial events.
+    for kill_at in [12usize, 21] {
+        let mut resumed = Optimizer::resume(engine(None), &trials[..kill_at]).unwrap();
+        let mut rng = Rng::new(3);
+        for t in &trials[..kill_at] {
+            grasps(&t.unit_params, &mut rng, true);
+        }
+        let mut rest = Vec::new();
+        while let Some(p) = resumed.ask().unwrap() {
+            let e = grasps(&p.unit, &mut rng, true);
+            resumed.tell(p.iteration, &e).unwrap();
+            rest.push(p);
+        }
+        assert_eq!(told[kill_at..], rest[..], "kill at {kill_at}");
+    }
+}
