@@ -643,6 +643,8 @@ def main():
                 for name in args.functions.split(","):
                     for m in methods:
                         job = (name, 0.0 if FUNCTIONS[name][4] else noise, m, seed)
+                        if m.endswith("+counts") and not FUNCTIONS[name][4]:
+                            continue  # counts exist only for success rates
                         if job not in done and job not in jobs:
                             jobs.append(job)
         print(f"{len(jobs)} runs to do", file=sys.stderr)
@@ -651,8 +653,10 @@ def main():
                 out.write(json.dumps(row) + "\n")
                 out.flush()
                 rows.append(row)
-                print(f"[{i + 1}/{len(jobs)}] {row['function']} {row['noise']} {row['method']} {row['seed']}: "
-                      f"regret {row['regret']:.4g}, {row['wall']:.1f} s", file=sys.stderr)
+                what = (f"regret {row['regret']:.4g}, {row['wall']:.1f} s" if row["regret"] is not None
+                        else f"failed: {row.get('error')}")
+                print(f"[{i + 1}/{len(jobs)}] {row['function']} {row['noise']} {row['method']} {row['seed']}: {what}",
+                      file=sys.stderr)
     for noise in noises:
         if args.paired_against:
             print(paired_table(rows, noise, args.paired_against, methods, args.functions.split(",")))

@@ -34,6 +34,40 @@ use engram_bo::warp::OutputWarp;
 use engram_bo::{engine_kernel, BoConfig, Evaluation, Optimizer, Recommend};
 use engram_events::{Direction, InfillKind, KernelKind, Phase};
 
+/// The harness's answer: `VALUE`, or `VALUE ATTEMPTS SUCCESSES` for a counted success
+/// rate; a non-finite value is a failed evaluation.
+fn parse_answer(answer: &str) -> Result<Evaluation, String> {
+    let bad = |why: &str| format!("answer {answer:?}: {why} (expected VALUE [ATTEMPTS SUCCESSES])");
+    let fields: Vec<&str> = answer.split_whitespace().collect();
+    let value: f64 = fields
+        .first()
+        .ok_or_else(|| bad("empty"))?
+        .parse()
+        .map_err(|_| bad("the value is not a number"))?;
+    if !value.is_finite() {
+        return Ok(Evaluation::failed("not finite"));
+    }
+    let count = |s: &str| {
+        s.parse::<u32>()
+            .map_err(|_| bad("a count is not a whole number"))
+    };
+    match fields[1..] {
+        [] => Ok(Evaluation::score(value)),
+        [attempts, successes] => {
+            let (attempts, successes) = (count(attempts)?, count(successes)?);
+            if successes > attempts {
+                return Err(bad("more successes than attempts"));
+            }
+            Ok(Evaluation::Score {
+                score: value,
+                attempts,
+                successes,
+            })
+        }
+        _ => Err(bad("wrong number of fields")),
+    }
+}
+
 fn line(tag: &str, x: &[f64]) -> String {
     let v: Vec<String> = x.iter().map(|v| format!("{v:.17}")).collect();
     format!("{tag} {}", v.join(" "))
@@ -134,19 +168,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         writeln!(out, "{}", line("x", &p.unit))?;
         out.flush()?;
         let answer = input.next().ok_or("the harness closed the pipe")??;
-        let mut fields = answer.split_whitespace();
-        let value: f64 = fields.next().ok_or("an empty answer")?.parse()?;
-        let counts: Vec<u32> = fields.map(str::parse).collect::<Result<_, _>>()?;
-        let evaluation = match counts[..] {
-            _ if !value.is_finite() => Evaluation::failed("not finite"),
-            [] => Evaluation::score(value),
-            [attempts, successes] => Evaluation::Score {
-                score: value,
-                attempts,
-                successes,
-            },
-            _ => return Err(format!("answer {answer:?}: VALUE [ATTEMPTS SUCCESSES]").into()),
-        };
+        let evaluation = parse_answer(&answer)?;
         opt.tell(p.iteration, &evaluation)?;
     }
     Err("the budget has no final phase".into())

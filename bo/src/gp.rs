@@ -77,10 +77,14 @@ pub struct GpSettings {
     /// Whether the process variance is estimated (profiled out, DiceKriging) or fixed.
     pub variance: Variance,
     /// The observations' noise variance where the evaluator knows it (in the units of
-    /// y; [`crate::noise::binomial_variance`]): the prior's noise share is then centred
-    /// on the share it implies, ln-variance [`KNOWN_SHARE_LOG_VARIANCE`], instead of
-    /// LogN(−4, 1). Data, not a setting: the optimiser sets it per fit. No effect under
-    /// the flat prior.
+    /// y; [`crate::noise::binomial_variance`]): the noise share's log-normal is then
+    /// centred on the share of the data's sample variance it is, ln-variance
+    /// [`KNOWN_SHARE_LOG_VARIANCE`], instead of at LogN(−4, 1). A share of the sample
+    /// variance, not of the model's own variance v: centring the model's noise
+    /// (1 − α)·v on the known noise instead did worse on the benchmark's success rate
+    /// (90 paired seeds, README "Optimiser"), as a model whose v exceeds the sample
+    /// variance then keeps less noise. Data, not a setting: the optimiser sets it per
+    /// fit. No effect under the flat prior.
     pub noise_variance: Option<f64>,
 }
 
@@ -88,8 +92,8 @@ pub struct GpSettings {
 /// without a known noise (BoTorch's LogN(−4, 1) on the noise variance).
 const NOISE_SHARE_PRIOR: (f64, f64) = (-4.0, 1.0);
 
-/// Variance of the log noise share around a known noise's (sd 0.2: within ±50 % at
-/// two sd), wide enough for a model that does not fit the data exactly.
+/// Variance of the log noise share around a known noise's (sd 0.2: within −33 % …
+/// +49 % at two sd), loose enough for a model that does not fit the data exactly.
 pub const KNOWN_SHARE_LOG_VARIANCE: f64 = 0.04;
 
 /// Bounds on the share a known noise implies (of the data's sample variance): the
@@ -155,7 +159,9 @@ impl HyperPrior {
         }
     }
 
-    /// ln p(θ, α) up to a constant, with its gradient (∂/∂θ, ∂/∂α).
+    /// ln p(θ, α) up to a constant, with its gradient (∂/∂θ, ∂/∂α): the prior of a fit
+    /// without a known noise ([`GpSettings::noise_variance`] moves the noise share's
+    /// log-normal).
     pub fn log_density(self, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
         self.log_density_noise(hyper, NOISE_SHARE_PRIOR)
     }
@@ -1033,24 +1039,26 @@ mod tests {
             HyperPrior::DimensionScaled,
             HyperPrior::DimensionScaledLogShare,
         ] {
-            let (_, g_theta, g_alpha) = prior.log_density(&hyper);
-            let at = |h: &Hyper| prior.log_density(h).0;
-            for (k, g) in g_theta.iter().enumerate() {
-                let step = 1e-6 * hyper.theta[k];
+            for noise in [NOISE_SHARE_PRIOR, (-1.5, KNOWN_SHARE_LOG_VARIANCE)] {
+                let (_, g_theta, g_alpha) = prior.log_density_noise(&hyper, noise);
+                let at = |h: &Hyper| prior.log_density_noise(h, noise).0;
+                for (k, g) in g_theta.iter().enumerate() {
+                    let step = 1e-6 * hyper.theta[k];
+                    let (mut up, mut down) = (hyper.clone(), hyper.clone());
+                    up.theta[k] += step;
+                    down.theta[k] -= step;
+                    let fd = (at(&up) - at(&down)) / (2.0 * step);
+                    assert!((fd - g).abs() < 1e-5 * (1.0 + fd.abs()), "{prior:?} θ{k}");
+                }
                 let (mut up, mut down) = (hyper.clone(), hyper.clone());
-                up.theta[k] += step;
-                down.theta[k] -= step;
-                let fd = (at(&up) - at(&down)) / (2.0 * step);
-                assert!((fd - g).abs() < 1e-5 * (1.0 + fd.abs()), "{prior:?} θ{k}");
+                up.alpha += 1e-7;
+                down.alpha -= 1e-7;
+                let fd = (at(&up) - at(&down)) / 2e-7;
+                assert!(
+                    (fd - g_alpha).abs() < 1e-4 * (1.0 + fd.abs()),
+                    "{prior:?} α: {fd} vs {g_alpha}"
+                );
             }
-            let (mut up, mut down) = (hyper.clone(), hyper.clone());
-            up.alpha += 1e-7;
-            down.alpha -= 1e-7;
-            let fd = (at(&up) - at(&down)) / 2e-7;
-            assert!(
-                (fd - g_alpha).abs() < 1e-4 * (1.0 + fd.abs()),
-                "{prior:?} α: {fd} vs {g_alpha}"
-            );
         }
         // Only the Jacobian differs: the log-share form rewards a small share less.
         let small = Hyper {

@@ -14,19 +14,19 @@ pub struct Counts {
     pub successes: u32,
 }
 
-/// Largest relative difference between a score and its success rate (times the run's
-/// unit) for the score still to count as that rate.
-const RATE_TOLERANCE: f64 = 1e-9;
+/// The units a success rate is scored in: a fraction or a percentage, either sign (a
+/// negated rate is minimised).
+const UNITS: [f64; 4] = [1.0, -1.0, 100.0, -100.0];
 
 /// The mean sampling variance of binomial scores `values`, in their own units, from the
-/// `counts` behind each: every value must be one success rate times a common unit of
-/// either sign (a fraction, a percentage, a negated rate to minimise). `None` — the noise
-/// is not known — unless every value has attempts, some value has successes, and every
-/// value is that rate.
+/// `counts` behind each: every value must be the success rate in one of [`UNITS`], to
+/// within half a count (a rounded percentage still is one). `None` — the noise is not known — unless
+/// every value has attempts, some value has successes, and every value is that rate.
 ///
 /// A rate p̂ = (s + ½)/(a + 1) (a rate of 0 or 1 still has a variance) gives the
 /// variance unit² · p̂(1 − p̂)/a.
 pub fn binomial_variance(values: &[f64], counts: &[Counts]) -> Option<f64> {
+    debug_assert_eq!(values.len(), counts.len(), "a count per value");
     if values.is_empty()
         || values.len() != counts.len()
         || counts
@@ -35,24 +35,16 @@ pub fn binomial_variance(values: &[f64], counts: &[Counts]) -> Option<f64> {
     {
         return None;
     }
-    // The unit: value ÷ rate, the same for every value with a success.
-    let rated: Vec<f64> = values
-        .iter()
-        .zip(counts)
-        .filter(|(_, c)| c.successes > 0)
-        .map(|(v, c)| v * f64::from(c.attempts) / f64::from(c.successes))
-        .collect();
-    let unit = *rated.first()?;
-    if unit == 0.0 || !unit.is_finite() {
+    if counts.iter().all(|c| c.successes == 0) {
         return None;
     }
-    let is_rate = values.iter().zip(counts).all(|(v, c)| {
-        let rate = f64::from(c.successes) / f64::from(c.attempts);
-        (v - unit * rate).abs() <= RATE_TOLERANCE * unit.abs()
-    });
-    if !is_rate {
-        return None;
-    }
+    let is_rate = |unit: f64| {
+        values.iter().zip(counts).all(|(v, c)| {
+            let (s, a) = (f64::from(c.successes), f64::from(c.attempts));
+            (v / unit - s / a).abs() < 0.5 / a
+        })
+    };
+    let unit = UNITS.into_iter().find(|u| is_rate(*u))?;
     let sum: f64 = counts
         .iter()
         .map(|c| {
@@ -109,7 +101,11 @@ mod tests {
         assert!(binomial_variance(&[20.0, 40.0], &c).is_some());
         // A score that is not the rate, uncounted attempts, more successes than
         // attempts, no success at all, mismatched lengths: no known noise.
-        assert_eq!(binomial_variance(&[20.0, 41.0], &c), None);
+        assert_eq!(binomial_variance(&[20.0, 44.0], &c), None);
+        assert_eq!(binomial_variance(&[2.0, 4.0], &c), None);
+        // Rounded percentages (6.67 for 1 of 15) still are the rate.
+        let rounded = counts(&[(15, 1), (15, 14)]);
+        assert!(binomial_variance(&[6.67, 93.33], &rounded).is_some());
         assert_eq!(
             binomial_variance(&[20.0, 0.0], &counts(&[(15, 3), (0, 0)])),
             None
@@ -122,7 +118,6 @@ mod tests {
             binomial_variance(&[0.0, 0.0], &counts(&[(15, 0), (15, 0)])),
             None
         );
-        assert_eq!(binomial_variance(&[20.0], &c), None);
         assert_eq!(binomial_variance(&[], &[]), None);
     }
 }

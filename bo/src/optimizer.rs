@@ -59,6 +59,16 @@ pub enum BoError {
         /// The score.
         score: f64,
     },
+    /// More successes than attempts.
+    #[error("trial {iteration}: {successes} successes of {attempts} attempts")]
+    BadCounts {
+        /// The trial.
+        iteration: u32,
+        /// Attempts reported.
+        attempts: u32,
+        /// Successes reported.
+        successes: u32,
+    },
     /// The surrogate could not be built.
     #[error("surrogate: {0}")]
     Model(#[from] GpError),
@@ -157,7 +167,12 @@ impl Optimizer {
         // the run learns as a cold start does.
         let source = config.prior.as_ref().and_then(|p| {
             let mut rng = Rng::stream(config.seed, Purpose::SourcePrior, 0);
-            fit_source(p, &config.gp, &mut rng).ok().flatten()
+            // The source's values are another run's: not this run's known noise.
+            let settings = GpSettings {
+                noise_variance: None,
+                ..config.gp.clone()
+            };
+            fit_source(p, &settings, &mut rng).ok().flatten()
         });
         assert_eq!(
             design.len(),
@@ -285,17 +300,20 @@ impl Optimizer {
         out
     }
 
-    /// The GP settings of a fit to minimisation values `y` with `counts` behind them:
-    /// the run's, told the noise the counts imply where the run uses it (the values
-    /// unwarped, every one a counted success rate).
-    fn fit_settings(&self, y: &[f64], counts: &[Counts]) -> GpSettings {
+    /// The GP settings of a fit to the points `kept` of minimisation values `y` with
+    /// `counts` behind them: the run's, told the noise the counts of those points imply
+    /// where the run uses it (the values unwarped, every one a counted success rate).
+    fn fit_settings(&self, kept: &[usize], y: &[f64], counts: &[Counts]) -> GpSettings {
         let known = self.config.reported_noise() && self.config.warp == OutputWarp::None;
+        let noise_variance = known
+            .then(|| {
+                let (y, counts): (Vec<f64>, Vec<Counts>) =
+                    kept.iter().map(|&i| (y[i], counts[i])).unzip();
+                binomial_variance(&y, &counts)
+            })
+            .flatten();
         GpSettings {
-            noise_variance: if known {
-                binomial_variance(y, counts)
-            } else {
-                None
-            },
+            noise_variance,
             ..self.config.gp.clone()
         }
     }
@@ -335,9 +353,10 @@ impl Optimizer {
     ) -> Result<ModelOnPoints, GpError> {
         let (its, x, y) = (&data.its, &data.x, &data.y);
         let schedule = self.config.schedule;
-        let settings = self.fit_settings(y, &data.counts);
         let (prior, r, warp) = self.residuals(x, y);
-        let (kx, ky) = schedule.kept(x, &r);
+        let kept = schedule.keep(x, &r);
+        let settings = self.fit_settings(&kept, y, &data.counts);
+        let (kx, ky): (Vec<_>, Vec<_>) = kept.iter().map(|&i| (x[i].clone(), r[i])).unzip();
         let Some(a) = schedule.anchor(x.len()) else {
             let gp = Gp::fit(&kx, &ky, &settings, rng)?;
             return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
@@ -353,9 +372,11 @@ impl Optimizer {
                 // The anchor's residuals use the prior weight its own prefix gives, so
                 // that its fit depends on the prefix alone (a resume refits it the same).
                 let (_, pr, _) = self.residuals(&x[..a], &y[..a]);
-                let (px, py) = schedule.kept(&x[..a], &pr);
+                let kept_a = schedule.keep(&x[..a], &pr);
+                let prefix = self.fit_settings(&kept_a, &y[..a], &data.counts[..a]);
+                let (px, py): (Vec<_>, Vec<_>) =
+                    kept_a.iter().map(|&i| (x[i].clone(), pr[i])).unzip();
                 let mut anchor_rng = Rng::stream(self.config.seed, Purpose::AnchorFit, a as u64);
-                let prefix = self.fit_settings(&y[..a], &data.counts[..a]);
                 match Gp::fit(&px, &py, &prefix, &mut anchor_rng) {
                     Ok(gp) => {
                         self.anchor = Some(AnchorFit {
@@ -424,11 +445,23 @@ impl Optimizer {
     /// Reports the evaluation of a pending proposal (a failure consumes the iteration
     /// but never reaches the model).
     pub fn tell(&mut self, iteration: u32, evaluation: &Evaluation) -> Result<(), BoError> {
-        if let Evaluation::Score { score, .. } = evaluation {
+        if let Evaluation::Score {
+            score,
+            attempts,
+            successes,
+        } = evaluation
+        {
             if !score.is_finite() {
                 return Err(BoError::NotFinite {
                     iteration,
                     score: *score,
+                });
+            }
+            if successes > attempts {
+                return Err(BoError::BadCounts {
+                    iteration,
+                    attempts: *attempts,
+                    successes: *successes,
                 });
             }
         }
@@ -509,9 +542,10 @@ impl Optimizer {
             return Ok(None);
         }
         let (prior, r, warp) = self.residuals(x, y);
-        let (kx, ky) = self.config.schedule.kept(x, &r);
+        let kept = self.config.schedule.keep(x, &r);
+        let settings = self.fit_settings(&kept, y, &data.counts);
+        let (kx, ky): (Vec<_>, Vec<_>) = kept.iter().map(|&i| (x[i].clone(), r[i])).unzip();
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
-        let settings = self.fit_settings(y, &data.counts);
         let gp = Gp::fit(&kx, &ky, &settings, &mut rng)?;
         Ok(Some((gp.with_prior_mean(prior.clone()), kx, warp)))
     }

@@ -407,6 +407,13 @@ impl Run {
             Evaluation::Score { score, .. } if score.abs() > SCORE_ABS_MAX => Evaluation::Failed(
                 format!("the black box reported the score {score:e}, beyond ±{SCORE_ABS_MAX:e}"),
             ),
+            Evaluation::Score {
+                attempts,
+                successes,
+                ..
+            } if successes > attempts => Evaluation::Failed(format!(
+                "the black box reported {successes} successes of {attempts} attempts"
+            )),
             e => e,
         };
         let event = trial_event(&self.started, &proposal, &evaluation, wall);

@@ -209,6 +209,40 @@ fn a_non_finite_score_is_recorded_as_a_failed_trial() {
 }
 
 #[test]
+fn more_successes_than_attempts_is_a_failed_trial() {
+    let mut run = Run::resume(started(1, 1, 1), &[], Limits::default()).unwrap();
+    let Next::Evaluate(o) = run.next().unwrap() else {
+        panic!("expected an order")
+    };
+    let told = Evaluation::Score {
+        score: 60.0,
+        attempts: 5,
+        successes: 9,
+    };
+    let events = run
+        .result(o.proposal.iteration, told, Duration::ZERO)
+        .unwrap();
+    assert_eq!(events[0].score, None);
+    assert!(events[0]
+        .failure
+        .as_deref()
+        .unwrap()
+        .contains("9 successes of 5 attempts"));
+    // The engine itself refuses such counts.
+    let mut opt = engram_bo::Optimizer::new(engram_bo::BoConfig::builder(2).build().unwrap());
+    let p = opt.ask().unwrap().unwrap();
+    let told = Evaluation::Score {
+        score: 60.0,
+        attempts: 5,
+        successes: 9,
+    };
+    assert!(matches!(
+        opt.tell(p.iteration, &told),
+        Err(engram_bo::BoError::BadCounts { successes: 9, .. })
+    ));
+}
+
+#[test]
 fn a_score_beyond_the_bound_is_a_failed_trial_and_the_run_still_finishes() {
     // Regression: scores of ±1e308 made the GP's prediction NaN, the RunFinished event
     // was refused, and resuming failed the same way forever.
