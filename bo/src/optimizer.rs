@@ -300,10 +300,18 @@ impl Optimizer {
         out
     }
 
-    /// The GP settings of a fit to the points `kept` of minimisation values `y` with
-    /// `counts` behind them: the run's, told the noise the counts of those points imply
-    /// where the run uses it (the values unwarped, every one a counted success rate).
-    fn fit_settings(&self, kept: &[usize], y: &[f64], counts: &[Counts]) -> GpSettings {
+    /// What a fit to points `x` with minimisation values `y` (`counts` behind them) and
+    /// model values `r` (residuals or warped) works on: the points and model values the
+    /// schedule keeps, and the run's GP settings told the noise the kept points' counts
+    /// imply where the run uses it (the values unwarped, every one a counted success rate).
+    fn kept_fit(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        counts: &[Counts],
+        r: &[f64],
+    ) -> (Vec<Vec<f64>>, Vec<f64>, GpSettings) {
+        let kept = self.config.schedule.keep(x, r);
         let known = self.config.reported_noise() && self.config.warp == OutputWarp::None;
         let noise_variance = known
             .then(|| {
@@ -312,10 +320,12 @@ impl Optimizer {
                 binomial_variance(&y, &counts)
             })
             .flatten();
-        GpSettings {
+        let settings = GpSettings {
             noise_variance,
             ..self.config.gp.clone()
-        }
+        };
+        let (kx, kr) = kept.iter().map(|&i| (x[i].clone(), r[i])).unzip();
+        (kx, kr, settings)
     }
 
     /// The values a model of data `x`, `y` is fitted on: with a transfer prior (its
@@ -354,9 +364,7 @@ impl Optimizer {
         let (its, x, y) = (&data.its, &data.x, &data.y);
         let schedule = self.config.schedule;
         let (prior, r, warp) = self.residuals(x, y);
-        let kept = schedule.keep(x, &r);
-        let settings = self.fit_settings(&kept, y, &data.counts);
-        let (kx, ky): (Vec<_>, Vec<_>) = kept.iter().map(|&i| (x[i].clone(), r[i])).unzip();
+        let (kx, ky, settings) = self.kept_fit(x, y, &data.counts, &r);
         let Some(a) = schedule.anchor(x.len()) else {
             let gp = Gp::fit(&kx, &ky, &settings, rng)?;
             return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
@@ -372,10 +380,7 @@ impl Optimizer {
                 // The anchor's residuals use the prior weight its own prefix gives, so
                 // that its fit depends on the prefix alone (a resume refits it the same).
                 let (_, pr, _) = self.residuals(&x[..a], &y[..a]);
-                let kept_a = schedule.keep(&x[..a], &pr);
-                let prefix = self.fit_settings(&kept_a, &y[..a], &data.counts[..a]);
-                let (px, py): (Vec<_>, Vec<_>) =
-                    kept_a.iter().map(|&i| (x[i].clone(), pr[i])).unzip();
+                let (px, py, prefix) = self.kept_fit(&x[..a], &y[..a], &data.counts[..a], &pr);
                 let mut anchor_rng = Rng::stream(self.config.seed, Purpose::AnchorFit, a as u64);
                 match Gp::fit(&px, &py, &prefix, &mut anchor_rng) {
                     Ok(gp) => {
@@ -445,41 +450,35 @@ impl Optimizer {
     /// Reports the evaluation of a pending proposal (a failure consumes the iteration
     /// but never reaches the model).
     pub fn tell(&mut self, iteration: u32, evaluation: &Evaluation) -> Result<(), BoError> {
-        if let Evaluation::Score {
-            score,
-            attempts,
-            successes,
-        } = evaluation
-        {
-            if !score.is_finite() {
-                return Err(BoError::NotFinite {
-                    iteration,
-                    score: *score,
-                });
+        let counts = match *evaluation {
+            Evaluation::Score { score, .. } if !score.is_finite() => {
+                return Err(BoError::NotFinite { iteration, score });
             }
-            if successes > attempts {
+            Evaluation::Score {
+                attempts,
+                successes,
+                ..
+            } if successes > attempts => {
                 return Err(BoError::BadCounts {
                     iteration,
-                    attempts: *attempts,
-                    successes: *successes,
+                    attempts,
+                    successes,
                 });
             }
-        }
-        let unit = self
-            .pending
-            .remove(&iteration)
-            .ok_or(BoError::NotPending(iteration))?;
-        let counts = match evaluation {
             Evaluation::Score {
                 attempts,
                 successes,
                 ..
             } => Counts {
-                attempts: *attempts,
-                successes: *successes,
+                attempts,
+                successes,
             },
             Evaluation::Failed(_) => Counts::default(),
         };
+        let unit = self
+            .pending
+            .remove(&iteration)
+            .ok_or(BoError::NotPending(iteration))?;
         self.observations.push(Observation {
             iteration,
             phase: self.phase_of(iteration),
@@ -542,9 +541,7 @@ impl Optimizer {
             return Ok(None);
         }
         let (prior, r, warp) = self.residuals(x, y);
-        let kept = self.config.schedule.keep(x, &r);
-        let settings = self.fit_settings(&kept, y, &data.counts);
-        let (kx, ky): (Vec<_>, Vec<_>) = kept.iter().map(|&i| (x[i].clone(), r[i])).unzip();
+        let (kx, ky, settings) = self.kept_fit(x, y, &data.counts, &r);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
         let gp = Gp::fit(&kx, &ky, &settings, &mut rng)?;
         Ok(Some((gp.with_prior_mean(prior.clone()), kx, warp)))

@@ -92,16 +92,6 @@ impl ModelSchedule {
     }
 }
 
-impl ModelSchedule {
-    /// The points (and values) the model keeps, by [`ModelSchedule::keep`].
-    pub fn kept(&self, x: &[Vec<f64>], y: &[f64]) -> (Vec<Vec<f64>>, Vec<f64>) {
-        self.keep(x, y)
-            .into_iter()
-            .map(|i| (x[i].clone(), y[i]))
-            .unzip()
-    }
-}
-
 /// A cached anchor fit: the iterations it was fitted on and what it found.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct AnchorFit {
