@@ -139,6 +139,10 @@ pub struct Optimizer {
     latest_best_mean: Option<f64>,
     /// Cache of the latest anchor fit (derived from the observations, never state).
     anchor: Option<AnchorFit>,
+    /// Cache of the latest proposal model, with the number of observations it was built
+    /// from (derived from them, never state): the later proposals of a batch, asked with
+    /// nothing told in between, share their first one's model.
+    proposal: Option<(usize, ModelOnPoints)>,
     /// The model of the transfer prior's source trials (derived from the configuration).
     source: Option<Arc<Gp>>,
 }
@@ -188,6 +192,7 @@ impl Optimizer {
             recommendation: None,
             latest_best_mean: None,
             anchor: None,
+            proposal: None,
             source,
         }
     }
@@ -355,19 +360,21 @@ impl Optimizer {
     /// The model of the proposals on the run's `data`, by the run's schedule: a full
     /// fit, or a few steps from the anchor's fit; on the kept points, with the transfer
     /// prior (if any) as its mean. Returns the model, the points it holds and their
-    /// residuals from the prior.
+    /// residuals from the prior, and whether it was built without drawing from `rng`
+    /// (so that asking again on the same data would build the same model, draws
+    /// included, and may reuse it).
     fn proposal_model(
         &mut self,
         data: &ModelData,
         rng: &mut Rng,
-    ) -> Result<ModelOnPoints, GpError> {
+    ) -> Result<(ModelOnPoints, bool), GpError> {
         let (its, x, y) = (&data.its, &data.x, &data.y);
         let schedule = self.config.schedule;
         let (prior, r, warp) = self.residuals(x, y);
         let (kx, ky, settings) = self.kept_fit(x, y, &data.counts, &r);
         let Some(a) = schedule.anchor(x.len()) else {
             let gp = Gp::fit(&kx, &ky, &settings, rng)?;
-            return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
+            return Ok(((gp.with_prior_mean(prior.clone()), kx, ky, warp), false));
         };
         let cached = self
             .anchor
@@ -395,14 +402,31 @@ impl Optimizer {
                     // rather than fall back to random points until the next anchor.
                     Err(_) => {
                         let gp = Gp::fit(&kx, &ky, &settings, rng)?;
-                        return Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp));
+                        return Ok(((gp.with_prior_mean(prior.clone()), kx, ky, warp), false));
                     }
                 }
             }
         };
         let settings = settings.with_kernel(kernel.into());
         let gp = Gp::refine(&kx, &ky, &settings, &hyper, schedule.refine_iters)?;
-        Ok((gp.with_prior_mean(prior.clone()), kx, ky, warp))
+        Ok(((gp.with_prior_mean(prior.clone()), kx, ky, warp), true))
+    }
+
+    /// [`Optimizer::proposal_model`], reused while nothing has been told since it was
+    /// built without drawing from `rng` (the same model, and the same draws, as building
+    /// it again).
+    fn proposal_model_cached(
+        &mut self,
+        data: &ModelData,
+        rng: &mut Rng,
+    ) -> Result<ModelOnPoints, GpError> {
+        let told = self.observations.len();
+        if let Some((_, model)) = self.proposal.as_ref().filter(|(n, _)| *n == told) {
+            return Ok(model.clone());
+        }
+        let (model, reusable) = self.proposal_model(data, rng)?;
+        self.proposal = reusable.then(|| (told, model.clone()));
+        Ok(model)
     }
 
     /// The next point to evaluate, or `None` once the whole budget has been asked.
@@ -696,7 +720,7 @@ impl Optimizer {
             .min_by(|a, b| a.1.total_cmp(b.1))
             .map(|(i, _)| data.x[i].clone())
             .unwrap_or_else(|| vec![0.5; d]);
-        let (mut gp, mut x, mut y, warp) = match self.proposal_model(&data, &mut rng) {
+        let (mut gp, mut x, mut y, warp) = match self.proposal_model_cached(&data, &mut rng) {
             Ok(model) => model,
             // No usable model (degenerate data): explore at random rather than stop.
             Err(_) => return Ok(((0..d).map(|_| rng.uniform()).collect(), None)),
