@@ -28,6 +28,12 @@ attempts and successes behind it, as the cell's evaluator reports them (its defa
 engine models their binomial noise; `engram:noise=prior` ignores them); the peers are
 told the value only, and `botorch+counts` / `botorch_rs+counts` are BoTorch and
 botorch-rust given the same counts as a known noise variance (`train_Yvar`).
+`botorch+warp` is BoTorch with its learned input warping (`Warp`, a Kumaraswamy CDF per
+input).
+
+Diagnostics: `--trace` stores in each new run's row every observed point's true regret and
+its coordinates on a bound of the box; `--table --bounds` tabulates them (points and
+recommendations on a bound, the recommendation's regret against the best evaluated one's).
 """
 import argparse
 import functools
@@ -226,6 +232,7 @@ class Problem:
         self.dim, self.f, self.fmin, _, self.binomial = FUNCTIONS[name]
         self.sd = 0.0 if self.binomial else noise * function_range(name)
         self.rng = random.Random(zlib.crc32(f"{name}/{noise:.6f}/{seed}".encode()))
+        self.seen = []  # every point observed, in order (the trace's source)
 
     def observe(self, x):
         return self.observe_counted(x)[0]
@@ -233,6 +240,7 @@ class Problem:
     def observe_counted(self, x):
         """The observed value, with (attempts, successes) when it is a success rate."""
         x = [min(1.0, max(0.0, float(v))) for v in x]
+        self.seen.append(x)
         if self.binomial:
             p = -self.f(x)
             successes = sum(self.rng.random() < p for _ in range(15))
@@ -361,7 +369,9 @@ def run_optuna(problem, seed):
     return [best[f"x{k}"] for k in range(problem.dim)], statistics.median(cpu)
 
 
-def run_botorch(problem, seed, counted=False):
+def run_botorch(problem, seed, counted=False, warped=False):
+    """BoTorch's loop; `warped`: with BoTorch's learned input warping (a Kumaraswamy CDF per
+    input, `Warp` with its documented LogNormal(0, 0.75^½) priors on both concentrations)."""
     from botorch.acquisition.logei import qLogNoisyExpectedImprovement
     from botorch.fit import fit_gpytorch_mll
     from botorch.models import SingleTaskGP
@@ -369,8 +379,16 @@ def run_botorch(problem, seed, counted=False):
     from botorch.optim import optimize_acqf
     from botorch.utils.sampling import draw_sobol_samples
     from gpytorch.mlls import ExactMarginalLogLikelihood
+    warp = None
+    if warped:
+        from botorch.models.transforms.input import Warp
+        from gpytorch.priors import LogNormalPrior
+
+        def warp(d):
+            return Warp(d=d, indices=list(range(d)), concentration1_prior=LogNormalPrior(0.0, 0.75 ** 0.5),
+                        concentration0_prior=LogNormalPrior(0.0, 0.75 ** 0.5))
     return botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
-                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood, counted)
+                        optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood, counted, warp)
 
 
 def run_botorch_rs(problem, seed, counted=False):
@@ -387,7 +405,7 @@ def run_botorch_rs(problem, seed, counted=False):
 
 
 def botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, SingleTaskGP, Standardize,
-                 optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood, counted=False):
+                 optimize_acqf, draw_sobol_samples, ExactMarginalLogLikelihood, counted=False, warp=None):
     """BoTorch's loop; `counted`: a success rate's model is given its known noise
     (`train_Yvar` = p̂(1 − p̂)/attempts, p̂ = (s + ½)/(attempts + 1), Engram's estimate),
     what a BoTorch user told the counts would do."""
@@ -412,6 +430,8 @@ def botorch_loop(problem, seed, qLogNoisyExpectedImprovement, fit_gpytorch_mll, 
 
     def fit(X, Y):
         extra = {"train_Yvar": torch.tensor(Yvar, dtype=dtype)} if counted else {}
+        if warp is not None:
+            extra["input_transform"] = warp(X.shape[-1])
         model = SingleTaskGP(X, Y, outcome_transform=Standardize(m=1), **extra)
         fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
         return model
@@ -504,11 +524,58 @@ def run_one(job):
         x, cpu = run_engram(problem, seed, method.split(":", 1)[1].replace(";", ","))
     elif method.endswith("+counts"):  # BoTorch told the success rates' counts
         x, cpu = globals()["run_" + method.removesuffix("+counts")](problem, seed, counted=True)
+    elif method == "botorch+warp":  # BoTorch with its learned input warping
+        x, cpu = run_botorch(problem, seed, warped=True)
     else:
         x, cpu = globals()["run_" + method](problem, seed)
-    return {"function": name, "noise": noise, "method": method, "seed": seed,
-            "regret": problem.regret(x), "cpu_per_proposal": cpu, "wall": time.time() - t,
-            "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method.removesuffix("+counts"), "")}
+    row = {"function": name, "noise": noise, "method": method, "seed": seed,
+           "regret": problem.regret(x), "cpu_per_proposal": cpu, "wall": time.time() - t,
+           "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method.removesuffix("+counts").removesuffix("+warp"), "")}
+    if os.environ.get("PEERS_TRACE") and isinstance(problem, Problem):
+        row["trace"] = trace_of(problem, x)
+    return row
+
+
+def on_bound(x):
+    """How many coordinates of `x` lie on a bound of the unit cube (within 10⁻³)."""
+    return sum(min(v, 1.0 - v) < 1e-3 for v in x)
+
+
+def trace_of(problem, rec):
+    """What `--trace` adds to a run's row: the true regret of every point observed and how
+    many of its coordinates lie on a bound, and the recommendation's coordinates on a bound."""
+    return {"regrets": [round(problem.regret(x), 9) for x in problem.seen],
+            "on_bound": [on_bound(x) for x in problem.seen],
+            "rec_on_bound": on_bound([min(1.0, max(0.0, float(v))) for v in rec])}
+
+
+def bounds_table(rows, noise, methods, functions):
+    """From traced rows: how often the infill points and the recommendation lie on a bound of
+    the box, and the regret of the recommendation against that of the run's best evaluated
+    point (which no method can know, but which says whether the search or the recommendation
+    lost the regret)."""
+    out = [f"traced runs at {noise:.0%} noise: infill points with a coordinate on a bound (share of all "
+           "coordinates); median regret of the recommendation / of the best evaluated point; "
+           "recommendations on a bound: count, median regret, against those inside", "",
+           "| function | method | runs | infill points on a bound | recommendation / best evaluated | "
+           "recommendations on a bound | inside |", "|---|---|---|---|---|---|---|"]
+    for name in [f for f in functions if not f.startswith("cell:")]:
+        nz = 0.0 if FUNCTIONS[name][4] else noise
+        dim = FUNCTIONS[name][0]
+        for m in methods:
+            r = [x for x in rows if x["function"] == name and x["method"] == m and x["noise"] == nz and "trace" in x]
+            if not r:
+                continue
+            infill = [k for x in r for k in x["trace"]["on_bound"][N_INIT:N_INIT + N_INFILL]]
+            best = statistics.median(min(x["trace"]["regrets"][:N_INIT + N_INFILL]) for x in r)
+            on = [x["regret"] for x in r if x["trace"]["rec_on_bound"]]
+            inside = [x["regret"] for x in r if not x["trace"]["rec_on_bound"]]
+            med = lambda v: f"{statistics.median(v):.3g}" if v else "–"  # noqa: E731
+            out.append(f"| {name} | {m} | {len(r)} | {sum(k > 0 for k in infill) / len(infill):.0%} "
+                       f"({sum(infill) / (len(infill) * dim):.0%}) | "
+                       f"{statistics.median(x['regret'] for x in r):.3g} / {best:.3g} | {len(on)}: {med(on)} | "
+                       f"{len(inside)}: {med(inside)} |")
+    return "\n".join(out)
 
 
 def regrets(rows, name, noise, method):
@@ -606,7 +673,13 @@ def main():
     ap.add_argument("--results", default=os.path.join(OUT, "results.jsonl"), help="the JSON-lines store")
     ap.add_argument("--paired-against", help="print each method against this one, paired by seed")
     ap.add_argument("--engram-exe", help="a prebuilt ask_tell binary (default: build target/release/...)")
+    ap.add_argument("--trace", action="store_true",
+                    help="new runs' rows carry every observed point's true regret and coordinates on a bound")
+    ap.add_argument("--bounds", action="store_true",
+                    help="with --table: the traced runs' points and recommendations on the box's bounds")
     args = ap.parse_args()
+    if args.trace:
+        os.environ["PEERS_TRACE"] = "1"  # read by the workers
     methods = args.methods.split(",")
     noises = [float(v) for v in args.noise.split(",")]
     os.makedirs(OUT, exist_ok=True)
@@ -658,7 +731,9 @@ def main():
                 print(f"[{i + 1}/{len(jobs)}] {row['function']} {row['noise']} {row['method']} {row['seed']}: {what}",
                       file=sys.stderr)
     for noise in noises:
-        if args.paired_against:
+        if args.bounds:
+            print(bounds_table(rows, noise, methods, args.functions.split(",")))
+        elif args.paired_against:
             print(paired_table(rows, noise, args.paired_against, methods, args.functions.split(",")))
         else:
             print(table(rows, noise, methods, args.functions.split(",")))
