@@ -141,6 +141,14 @@ FUNCTIONS = {
     "success9": (9, lambda x: -success9_p(x), -0.95, None, True),
 }
 
+# Hartmann-6 on a box whose first side ends at the optimum's first coordinate (0.20169):
+# its optimum lies on a bound, where none of the seven above has one — the check for any
+# change that keeps a method off the bounds. Not in the default set of functions.
+H6_OPT_X0 = 0.20169
+FUNCTIONS["hartmann6edge"] = (6, lambda u: FUNCTIONS["hartmann6"][1]([H6_OPT_X0 * u[0], *u[1:]]),
+                              -3.32236801141551, None, False)
+OPTIONAL_FUNCTIONS = {"hartmann6edge"}
+
 
 # The simulated cell: tuning the 9-parameter grasp pipeline for one part, each
 # evaluation 15 grasps on a fresh heap (`engram sim evaluator`); the recommendation is
@@ -666,8 +674,10 @@ def main():
     ap.add_argument("--noise", default="0.05", help="comma-separated noise levels (fractions of the range)")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--methods", default=",".join(METHODS))
-    ap.add_argument("--functions", default=",".join(f for f in FUNCTIONS if not f.startswith("cell:")),
-                    help="comma-separated; the simulated cell is cell:peg, cell:hex-nut (not in the default)")
+    ap.add_argument("--functions", default=",".join(f for f in FUNCTIONS
+                                                    if not f.startswith("cell:") and f not in OPTIONAL_FUNCTIONS),
+                    help="comma-separated; the simulated cell is cell:peg, cell:hex-nut, and hartmann6edge "
+                         "(Hartmann-6 with its optimum on a bound) is one more (none in the default)")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--table", action="store_true", help="only print the tables of stored results")
     ap.add_argument("--results", default=os.path.join(OUT, "results.jsonl"), help="the JSON-lines store")
