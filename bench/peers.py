@@ -206,11 +206,13 @@ class CellProblem:
         self.name, self.noise, self.dim, self.binomial, self.sd = name, 0.0, 9, True, 0.0
         self.part = name.split(":", 1)[1]
         self.cell = Cell(self.part, 1000 + seed)
+        self.seen = []  # every point observed, in order (the trace's source)
 
     def observe(self, x):
         return self.observe_counted(x)[0]
 
     def observe_counted(self, x):
+        self.seen.append([min(1.0, max(0.0, float(v))) for v in x])
         rate, counts = self.cell.counted_success(x)
         return -rate, counts
 
@@ -539,7 +541,7 @@ def run_one(job):
     row = {"function": name, "noise": noise, "method": method, "seed": seed,
            "regret": problem.regret(x), "cpu_per_proposal": cpu, "wall": time.time() - t,
            "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method.removesuffix("+counts").removesuffix("+warp"), "")}
-    if os.environ.get("PEERS_TRACE") and isinstance(problem, Problem):
+    if os.environ.get("PEERS_TRACE"):
         row["trace"] = trace_of(problem, x)
     return row
 
@@ -550,9 +552,11 @@ def on_bound(x):
 
 
 def trace_of(problem, rec):
-    """What `--trace` adds to a run's row: the true regret of every point observed and how
-    many of its coordinates lie on a bound, and the recommendation's coordinates on a bound."""
-    return {"regrets": [round(problem.regret(x), 9) for x in problem.seen],
+    """What `--trace` adds to a run's row: the true regret of every point observed (not on
+    the cell, where a regret costs 8 test heaps) and how many of its coordinates lie on a
+    bound, and the recommendation's coordinates on a bound."""
+    cell = isinstance(problem, CellProblem)
+    return {"regrets": None if cell else [round(problem.regret(x), 9) for x in problem.seen],
             "on_bound": [on_bound(x) for x in problem.seen],
             "rec_on_bound": on_bound([min(1.0, max(0.0, float(v))) for v in rec])}
 
@@ -567,7 +571,7 @@ def bounds_table(rows, noise, methods, functions):
            "recommendations on a bound: count, median regret, against those inside", "",
            "| function | method | runs | infill points on a bound | recommendation / best evaluated | "
            "recommendations on a bound | inside |", "|---|---|---|---|---|---|---|"]
-    for name in [f for f in functions if not f.startswith("cell:")]:
+    for name in functions:
         nz = 0.0 if FUNCTIONS[name][4] else noise
         dim = FUNCTIONS[name][0]
         for m in methods:
@@ -575,13 +579,14 @@ def bounds_table(rows, noise, methods, functions):
             if not r:
                 continue
             infill = [k for x in r for k in x["trace"]["on_bound"][N_INIT:N_INIT + N_INFILL]]
-            best = statistics.median(min(x["trace"]["regrets"][:N_INIT + N_INFILL]) for x in r)
+            best = (f'{statistics.median(min(x["trace"]["regrets"][:N_INIT + N_INFILL]) for x in r):.3g}'
+                    if all(x["trace"]["regrets"] for x in r) else "–")
             on = [x["regret"] for x in r if x["trace"]["rec_on_bound"]]
             inside = [x["regret"] for x in r if not x["trace"]["rec_on_bound"]]
             med = lambda v: f"{statistics.median(v):.3g}" if v else "–"  # noqa: E731
             out.append(f"| {name} | {m} | {len(r)} | {sum(k > 0 for k in infill) / len(infill):.0%} "
                        f"({sum(infill) / (len(infill) * dim):.0%}) | "
-                       f"{statistics.median(x['regret'] for x in r):.3g} / {best:.3g} | {len(on)}: {med(on)} | "
+                       f"{statistics.median(x['regret'] for x in r):.3g} / {best} | {len(on)}: {med(on)} | "
                        f"{len(inside)}: {med(inside)} |")
     return "\n".join(out)
 
