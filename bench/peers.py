@@ -513,6 +513,12 @@ def one(job):
                 "error": f"{type(e).__name__}: {e}", "engine": ENGINE}
 
 
+# A peer's variants, `PEER+VARIANT`, and the keyword of its `run_PEER` that turns each on:
+# `+counts` tells a success rate's counts as a known noise variance, `+warp` (BoTorch only)
+# learns an input warping.
+PEER_VARIANTS = {"counts": "counted", "warp": "warped"}
+
+
 def run_one(job):
     name, noise, method, seed = job
     import warnings
@@ -532,15 +538,12 @@ def run_one(job):
         x, cpu = run_engram(problem, seed, "eqi")
     elif method.startswith("engram:"):  # an ablation: engram:KNOB;KNOB (see ask_tell.rs)
         x, cpu = run_engram(problem, seed, method.split(":", 1)[1].replace(";", ","))
-    elif method.endswith("+counts"):  # BoTorch told the success rates' counts
-        x, cpu = globals()["run_" + method.removesuffix("+counts")](problem, seed, counted=True)
-    elif method == "botorch+warp":  # BoTorch with its learned input warping
-        x, cpu = run_botorch(problem, seed, warped=True)
-    else:
-        x, cpu = globals()["run_" + method](problem, seed)
+    else:  # a peer, with its variants: botorch+counts, botorch+warp, …
+        peer, *variants = method.split("+")
+        x, cpu = globals()["run_" + peer](problem, seed, **{PEER_VARIANTS[v]: True for v in variants})
     row = {"function": name, "noise": noise, "method": method, "seed": seed,
            "regret": problem.regret(x), "cpu_per_proposal": cpu, "wall": time.time() - t,
-           "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method.removesuffix("+counts").removesuffix("+warp"), "")}
+           "engine": ENGINE if method.startswith("engram") else PINS_BY_NAME.get(method.split("+")[0], "")}
     if os.environ.get("PEERS_TRACE"):
         row["trace"] = trace_of(problem, x)
     return row
