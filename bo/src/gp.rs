@@ -558,6 +558,9 @@ impl Fitting<'_> {
     }
 }
 
+/// One kernel's fit and its negative log posterior, or why it failed.
+type FitOutcome = Result<(Gp, f64), GpError>;
+
 impl Gp {
     /// Fits the hyper-parameters by maximising the likelihood (times the prior, if any)
     /// from several starts, and conditions on the data. A [`KernelKind::Selected`]
@@ -572,15 +575,30 @@ impl Gp {
         if Kernel::chosen(settings.kernel).is_some() {
             return Gp::fit_one(x, y, settings, rng).map(|(gp, _)| gp);
         }
-        // Every kernel's fit draws from the same stream; the caller's stream then moves
-        // on as after one fit, so that its next draws are not the fit's again.
-        let start = rng.clone();
+        // Every kernel's fit draws from its own copy of the same stream, so the fits are
+        // independent and run on threads of their own, bit for bit what one after the
+        // other gives; the caller's stream then moves on as after one fit, so that its
+        // next draws are not the fit's again.
+        let fits: Vec<(FitOutcome, Rng)> = std::thread::scope(|scope| {
+            let handles = SELECTED_AMONG.map(|kernel| {
+                let mut own = rng.clone();
+                scope.spawn(move || {
+                    let one = settings.with_kernel(kernel.into());
+                    (Gp::fit_one(x, y, &one, &mut own), own)
+                })
+            });
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+                })
+                .collect()
+        });
         let mut best: Option<(Gp, f64)> = None;
         let mut last_error = None;
-        for kernel in SELECTED_AMONG {
-            let one = settings.with_kernel(kernel.into());
-            let mut own = start.clone();
-            match Gp::fit_one(x, y, &one, &mut own) {
+        for (fit, own) in fits {
+            match fit {
                 Ok((gp, f)) if best.as_ref().is_none_or(|b| f < b.1) => best = Some((gp, f)),
                 Ok(_) => {}
                 Err(e) => last_error = Some(e),
