@@ -58,6 +58,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             heap_seed: 0,
             prior: None,
             transferred_first: false,
+            engine: None,
         }),
         trial(0, 0.2, 40.0),
         trial(1, 0.6, 66.7),

@@ -1,6 +1,8 @@
 //! The configuration of one BO run: built and validated once, then immutable.
 
-use engram_events::{Budget, Direction, InfillKind, KernelKind, RunStarted};
+pub use engram_events::engine::{BatchStrategy, Recommend};
+use engram_events::engine::{FitSettings, ScheduleSettings, SearchSettings};
+use engram_events::{Budget, Direction, EngineSettings, InfillKind, KernelKind, RunStarted};
 
 use super::cmaes::CmaesSettings;
 use super::gp::{GpSettings, HyperPrior};
@@ -8,15 +10,6 @@ use super::prior::SourcePrior;
 use super::schedule::ModelSchedule;
 use super::warp::OutputWarp;
 use std::sync::Arc;
-
-/// How `ask` chooses the points of a batch while earlier ones are still pending.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BatchStrategy {
-    /// Pretend each pending point returned the model's mean there (kriging believer).
-    KrigingBeliever,
-    /// Pretend each pending point returned the best value so far (constant liar, min).
-    ConstantLiar,
-}
 
 /// A configuration value that cannot work, with the values involved.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -96,19 +89,6 @@ pub struct BoConfig {
     pub(crate) reported_noise: Option<bool>,
 }
 
-/// Where the recommendation (the point the final phase re-evaluates) is looked for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Recommend {
-    /// The evaluated point of best posterior mean (mlrMBO's `best.predicted`, the paper).
-    Evaluated,
-    /// The minimiser over the whole box of mean + `sd_weight` × sd (minimisation form),
-    /// searched from the best evaluated point; that point if nothing better is found.
-    Box {
-        /// Weight of the posterior sd: 0 for the mean alone, > 0 to avoid uncertain places.
-        sd_weight: f64,
-    },
-}
-
 /// Builder of a [`BoConfig`]; defaults are the paper's settings.
 #[must_use]
 #[derive(Debug, Clone)]
@@ -123,6 +103,11 @@ pub fn engine_kernel(infill: InfillKind) -> KernelKind {
         InfillKind::ConfidenceBound => KernelKind::Selected,
         _ => KernelKind::Matern32,
     }
+}
+
+/// The engine settings a new run of `infill` records: the builder's defaults for it.
+pub fn default_engine(infill: InfillKind) -> EngineSettings {
+    BoConfig::builder(1).infill(infill).config.engine()
 }
 
 /// Most trials one run may hold: far beyond any budget a robot can spend, and far from
@@ -177,8 +162,80 @@ impl BoConfig {
             .unwrap_or(self.infill == InfillKind::ConfidenceBound)
     }
 
-    /// The configuration a `RunStarted` event records (engine settings at defaults).
+    /// The settings of this engine a `RunStarted` records (beyond the event's own
+    /// fields), defaults resolved.
+    pub fn engine(&self) -> EngineSettings {
+        let GpSettings {
+            kernel: _,
+            theta_min,
+            theta_max,
+            alpha_min,
+            alpha_max,
+            screened,
+            starts,
+            iters_max,
+            prior,
+            variance,
+            noise_variance: _,
+        } = self.gp.clone();
+        let CmaesSettings {
+            sigma0,
+            evals_max,
+            restarts,
+            tol_x,
+            tol_fun,
+            popsize,
+            screen,
+        } = self.cmaes;
+        let ModelSchedule {
+            anchor_growth,
+            refine_iters,
+            local_max,
+        } = self.schedule;
+        let count = |n: usize| u32::try_from(n).unwrap_or(u32::MAX);
+        EngineSettings {
+            kappa: self.kappa,
+            batch: self.batch,
+            recommend: self.recommend(),
+            reported_noise: self.reported_noise(),
+            fit: FitSettings {
+                theta_min,
+                theta_max,
+                alpha_min,
+                alpha_max,
+                screened: count(screened),
+                starts: count(starts),
+                iters_max: count(iters_max),
+                prior,
+                variance,
+            },
+            search: SearchSettings {
+                sigma0,
+                evals_max: count(evals_max),
+                restarts: count(restarts),
+                tol_x,
+                tol_fun,
+                popsize: popsize.map(count),
+                screen: count(screen),
+            },
+            schedule: ScheduleSettings {
+                anchor_growth,
+                refine_iters: count(refine_iters),
+                local_max: local_max.map(count),
+            },
+            warp: self.warp,
+        }
+    }
+
+    /// The configuration a `RunStarted` event records: its engine settings, or for a
+    /// run recorded before they were, the engine of those builds
+    /// ([`EngineSettings::schema_v3`]).
     pub fn from_run_started(e: &RunStarted) -> Result<BoConfig, ConfigError> {
+        let engine = e
+            .engine
+            .as_deref()
+            .cloned()
+            .unwrap_or_else(|| EngineSettings::schema_v3(e.infill));
         BoConfig::builder(e.space.dim())
             .budget(e.budget)
             .seed(e.seed)
@@ -208,6 +265,7 @@ impl BoConfig {
                     similarity_weight: p.similarity_weight,
                 }
             }))
+            .engine(&engine)
             .build()
     }
 
@@ -362,6 +420,55 @@ impl BoConfigBuilder {
     /// [`BoConfig::reported_noise`]).
     pub fn reported_noise(mut self, reported: bool) -> Self {
         self.config.reported_noise = Some(reported);
+        self
+    }
+
+    /// Every engine setting at once, as a `RunStarted` records them (after
+    /// [`Self::infill`], which this overrides).
+    pub fn engine(mut self, engine: &EngineSettings) -> Self {
+        let EngineSettings {
+            kappa,
+            batch,
+            recommend,
+            reported_noise,
+            fit,
+            search,
+            schedule,
+            warp,
+        } = engine.clone();
+        let c = &mut self.config;
+        c.kappa = kappa;
+        c.batch = batch;
+        c.recommend = Some(recommend);
+        c.reported_noise = Some(reported_noise);
+        c.gp = GpSettings {
+            kernel: c.gp.kernel,
+            theta_min: fit.theta_min,
+            theta_max: fit.theta_max,
+            alpha_min: fit.alpha_min,
+            alpha_max: fit.alpha_max,
+            screened: fit.screened as usize,
+            starts: fit.starts as usize,
+            iters_max: fit.iters_max as usize,
+            prior: fit.prior,
+            variance: fit.variance,
+            noise_variance: None,
+        };
+        c.cmaes = CmaesSettings {
+            sigma0: search.sigma0,
+            evals_max: search.evals_max as usize,
+            restarts: search.restarts as usize,
+            tol_x: search.tol_x,
+            tol_fun: search.tol_fun,
+            popsize: search.popsize.map(|p| p as usize),
+            screen: search.screen as usize,
+        };
+        c.schedule = ModelSchedule {
+            anchor_growth: schedule.anchor_growth,
+            refine_iters: schedule.refine_iters as usize,
+            local_max: schedule.local_max.map(|m| m as usize),
+        };
+        c.warp = warp;
         self
     }
 

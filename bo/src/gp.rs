@@ -7,6 +7,7 @@
 //! maximised by multi-start L-BFGS with analytic gradients over a smooth bounded
 //! reparametrisation (ln θ and α are sigmoids of free variables).
 
+pub use engram_events::engine::{HyperPrior, Variance};
 use engram_events::KernelKind;
 
 use super::dense;
@@ -110,89 +111,58 @@ pub const SELECTED_AMONG: [Kernel; 3] = [
     Kernel::SquaredExponential,
 ];
 
-/// How the total variance v = σ² + τ² of the standardised observations is set.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variance {
-    /// By maximum likelihood given (θ, α), in closed form (DiceKriging, the paper).
-    Profiled,
-    /// The signal variance σ² = αv is 1, that of the standardised data (BoTorch's
-    /// `SingleTaskGP`, which has no output scale): only the noise τ² = (1 − α)/α is
-    /// free. A model cannot explain the data by a variance larger than theirs.
-    UnitSignal,
-}
-
-/// A prior over (θ, α) that turns the likelihood maximisation into a MAP fit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum HyperPrior {
-    /// No prior: maximum likelihood.
-    Flat,
-    /// Log-normal length-scales whose median grows with √d (Hvarfner et al. 2024, the
-    /// default of BoTorch since 0.12): θ ~ LogN(√2 + ½ ln d, 3); and a log-normal noise
-    /// share 1 − α ~ LogN(−4, 1) (BoTorch puts LogN(−4, 1) on the noise variance of
-    /// standardised outputs; with the variance profiled out the share is its analogue).
-    /// Keeps high-dimensional models simple unless the data insist.
-    DimensionScaled,
-    /// [`HyperPrior::DimensionScaled`] with the noise share's log-normal taken as a
-    /// density over ln(1 − α) (no 1/(1 − α) factor): the MAP fit is then not rewarded
-    /// for a vanishing noise share, the way out that lets short length-scales explain
-    /// noise (measured on Ackley-5, README "Optimiser"). Not the default.
-    DimensionScaledLogShare,
-}
-
-impl HyperPrior {
-    /// Where a fit starts first under this prior: its median (θ = exp(√2 + ½ ln d), α
-    /// with noise share e⁻⁴), clamped into the settings' bounds — with θ_max = 2 that is
-    /// θ = 0.9 θ_max for every d, long length-scales. `None` for the flat prior.
-    fn start(self, d: usize, settings: &GpSettings) -> Option<Hyper> {
-        match self {
-            HyperPrior::Flat => None,
-            HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
-                let theta = (std::f64::consts::SQRT_2 + 0.5 * (d as f64).ln())
-                    .exp()
-                    .clamp(settings.theta_min, 0.9 * settings.theta_max);
-                let alpha = (1.0 - (-4.0f64).exp()).clamp(settings.alpha_min, settings.alpha_max);
-                Some(Hyper {
-                    theta: vec![theta; d],
-                    alpha,
-                })
-            }
+/// Where a fit starts first under `prior`: its median (θ = exp(√2 + ½ ln d), α
+/// with noise share e⁻⁴), clamped into the settings' bounds — with θ_max = 2 that is
+/// θ = 0.9 θ_max for every d, long length-scales. `None` for the flat prior.
+fn prior_start(prior: HyperPrior, d: usize, settings: &GpSettings) -> Option<Hyper> {
+    match prior {
+        HyperPrior::Flat => None,
+        HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
+            let theta = (std::f64::consts::SQRT_2 + 0.5 * (d as f64).ln())
+                .exp()
+                .clamp(settings.theta_min, 0.9 * settings.theta_max);
+            let alpha = (1.0 - (-4.0f64).exp()).clamp(settings.alpha_min, settings.alpha_max);
+            Some(Hyper {
+                theta: vec![theta; d],
+                alpha,
+            })
         }
     }
+}
 
-    /// ln p(θ, α) up to a constant, with its gradient (∂/∂θ, ∂/∂α): the prior of a fit
-    /// without a known noise ([`GpSettings::noise_variance`] moves the noise share's
-    /// log-normal).
-    pub fn log_density(self, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
-        self.log_density_noise(hyper, NOISE_SHARE_PRIOR)
-    }
+/// ln p(θ, α) up to a constant under `prior`, with its gradient (∂/∂θ, ∂/∂α): the prior
+/// of a fit without a known noise ([`GpSettings::noise_variance`] moves the noise
+/// share's log-normal).
+pub fn log_prior(prior: HyperPrior, hyper: &Hyper) -> (f64, Vec<f64>, f64) {
+    log_prior_noise(prior, hyper, NOISE_SHARE_PRIOR)
+}
 
-    /// [`Self::log_density`] with the noise share's log-normal at `(location, variance)`
-    /// of its logarithm.
-    fn log_density_noise(self, hyper: &Hyper, noise: (f64, f64)) -> (f64, Vec<f64>, f64) {
-        match self {
-            HyperPrior::Flat => (0.0, vec![0.0; hyper.theta.len()], 0.0),
-            HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
-                let d = hyper.theta.len() as f64;
-                let (loc, var) = (std::f64::consts::SQRT_2 + 0.5 * d.ln(), 3.0);
-                let mut lp = 0.0;
-                let mut g = Vec::with_capacity(hyper.theta.len());
-                for t in &hyper.theta {
-                    let z = t.ln() - loc;
-                    lp += -z * z / (2.0 * var) - t.ln();
-                    g.push((-z / var - 1.0) / t);
-                }
-                let share = (1.0 - hyper.alpha).max(1e-300);
-                let (n_loc, n_var) = noise;
-                let z = share.ln() - n_loc;
-                let jacobian = if self == HyperPrior::DimensionScaled {
-                    1.0
-                } else {
-                    0.0
-                };
-                lp += -z * z / (2.0 * n_var) - jacobian * share.ln();
-                let g_alpha = (z / n_var + jacobian) / share;
-                (lp, g, g_alpha)
+/// [`log_prior`] with the noise share's log-normal at `(location, variance)` of its
+/// logarithm.
+fn log_prior_noise(prior: HyperPrior, hyper: &Hyper, noise: (f64, f64)) -> (f64, Vec<f64>, f64) {
+    match prior {
+        HyperPrior::Flat => (0.0, vec![0.0; hyper.theta.len()], 0.0),
+        HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
+            let d = hyper.theta.len() as f64;
+            let (loc, var) = (std::f64::consts::SQRT_2 + 0.5 * d.ln(), 3.0);
+            let mut lp = 0.0;
+            let mut g = Vec::with_capacity(hyper.theta.len());
+            for t in &hyper.theta {
+                let z = t.ln() - loc;
+                lp += -z * z / (2.0 * var) - t.ln();
+                g.push((-z / var - 1.0) / t);
             }
+            let share = (1.0 - hyper.alpha).max(1e-300);
+            let (n_loc, n_var) = noise;
+            let z = share.ln() - n_loc;
+            let jacobian = if prior == HyperPrior::DimensionScaled {
+                1.0
+            } else {
+                0.0
+            };
+            lp += -z * z / (2.0 * n_var) - jacobian * share.ln();
+            let g_alpha = (z / n_var + jacobian) / share;
+            (lp, g, g_alpha)
         }
     }
 }
@@ -531,7 +501,7 @@ impl Fitting<'_> {
         let hyper = self.decode(eta);
         let (ll, mut g_theta, mut g_alpha) =
             likelihood_and_gradient(&self.pairs, &self.ys, self.kernel, s.variance, &hyper)?;
-        let (lp, gp_theta, gp_alpha) = self.settings.prior.log_density_noise(&hyper, self.noise);
+        let (lp, gp_theta, gp_alpha) = log_prior_noise(self.settings.prior, &hyper, self.noise);
         g_theta.iter_mut().zip(&gp_theta).for_each(|(g, p)| *g += p);
         g_alpha += gp_alpha;
         let mut grad = Vec::with_capacity(d + 1);
@@ -549,7 +519,7 @@ impl Fitting<'_> {
         let hyper = self.decode(eta);
         let s = self.settings;
         factor(&self.pairs, &self.ys, self.kernel, s.variance, &hyper).map_or(f64::INFINITY, |f| {
-            -(f.log_likelihood + self.settings.prior.log_density_noise(&hyper, self.noise).0)
+            -(f.log_likelihood + log_prior_noise(self.settings.prior, &hyper, self.noise).0)
         })
     }
 
@@ -623,7 +593,7 @@ impl Gp {
         // without a prior long length-scales (θ ≈ 0.5 on [0.01, 2]) and α = 0.75, which
         // suit noisy high-dimensional data.
         let mut candidates: Vec<Vec<f64>> = Vec::with_capacity(settings.screened.max(1));
-        candidates.push(match settings.prior.start(d, settings) {
+        candidates.push(match prior_start(settings.prior, d, settings) {
             Some(mode) => fitting.encode(&mode),
             None => vec![1.1; d + 1],
         });
@@ -1058,8 +1028,8 @@ mod tests {
             HyperPrior::DimensionScaledLogShare,
         ] {
             for noise in [NOISE_SHARE_PRIOR, (-1.5, KNOWN_SHARE_LOG_VARIANCE)] {
-                let (_, g_theta, g_alpha) = prior.log_density_noise(&hyper, noise);
-                let at = |h: &Hyper| prior.log_density_noise(h, noise).0;
+                let (_, g_theta, g_alpha) = log_prior_noise(prior, &hyper, noise);
+                let at = |h: &Hyper| log_prior_noise(prior, h, noise).0;
                 for (k, g) in g_theta.iter().enumerate() {
                     let step = 1e-6 * hyper.theta[k];
                     let (mut up, mut down) = (hyper.clone(), hyper.clone());
@@ -1083,7 +1053,7 @@ mod tests {
             alpha: 0.999,
             ..hyper.clone()
         };
-        let gain = |p: HyperPrior| p.log_density(&small).0 - p.log_density(&hyper).0;
+        let gain = |p: HyperPrior| log_prior(p, &small).0 - log_prior(p, &hyper).0;
         assert!(
             gain(HyperPrior::DimensionScaled) > gain(HyperPrior::DimensionScaledLogShare) + 1.0
         );

@@ -51,7 +51,9 @@ pub mod run;
 pub mod schedule;
 pub mod warp;
 
-pub use config::{engine_kernel, BatchStrategy, BoConfig, BoConfigBuilder, ConfigError, Recommend};
+pub use config::{
+    default_engine, engine_kernel, BatchStrategy, BoConfig, BoConfigBuilder, ConfigError, Recommend,
+};
 pub use engram_events::Evaluation;
 /// The seedable generator (re-exported from `engram-rng`).
 pub use engram_rng as rng;

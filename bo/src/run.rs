@@ -30,7 +30,7 @@
 //!     run: 0, object: "demo".into(), space, seed: 7, heap_seed: 8, arm: String::new(),
 //!     budget: Budget { init: 4, infill: 3, final_evals: 2 }, beta: 0.7,
 //!     infill: InfillKind::Eqi, kernel: KernelKind::Matern32, direction: Direction::Maximize,
-//!     parallel: 1, transferred: vec![], prior: None, transferred_first: false,
+//!     parallel: 1, transferred: vec![], prior: None, transferred_first: false, engine: None,
 //! };
 //! let mut run = Run::resume(started, &[], Limits::default())?;
 //! let finished = loop {

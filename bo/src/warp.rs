@@ -8,15 +8,7 @@
 //! its exponent λ by maximum likelihood, shrinks such tails. The transform is monotone,
 //! so rankings — the best evaluated point, the recommendation — are unchanged by it.
 
-/// Whether and how the values a surrogate is fitted on are warped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum OutputWarp {
-    /// Values as observed (the paper).
-    #[default]
-    None,
-    /// Standardise, then a Yeo–Johnson transform with λ by maximum likelihood.
-    YeoJohnson,
-}
+pub use engram_events::engine::OutputWarp;
 
 /// A fitted warp: y ↦ ψ_λ((y − mean) / sd). Pure function of the data it was fitted on.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,7 +1,7 @@
 //! The Gaussian process against closed forms and finite differences.
 
 use engram_bo::gp::{
-    log_likelihood_with, Gp, GpError, GpSettings, Hyper, Variance, SELECTED_AMONG,
+    log_likelihood_with, log_prior, Gp, GpError, GpSettings, Hyper, Variance, SELECTED_AMONG,
 };
 use engram_bo::kernel::Kernel;
 use engram_bo::rng::Rng;
@@ -270,7 +270,7 @@ fn noisy_ei_never_asks_again_at_the_incumbent() {
 
 /// Log posterior of `hyper` under `settings` (likelihood times the settings' prior).
 fn log_posterior(x: &[Vec<f64>], y: &[f64], settings: &GpSettings, hyper: &Hyper) -> f64 {
-    log_likelihood_with(x, y, settings, hyper).unwrap().0 + settings.prior.log_density(hyper).0
+    log_likelihood_with(x, y, settings, hyper).unwrap().0 + log_prior(settings.prior, hyper).0
 }
 
 #[test]

@@ -3,9 +3,10 @@
 use std::time::Duration;
 
 use engram_bo::run::{Limits, Next, Order, Run, Stop};
+use engram_events::engine::Recommend;
 use engram_events::{
-    Budget, Direction, Evaluation, InfillKind, KernelKind, ParamSpace, ParamSpec, RunStarted,
-    TrialEvaluated,
+    Budget, Direction, EngineSettings, Evaluation, InfillKind, KernelKind, ParamSpace, ParamSpec,
+    RunStarted, TrialEvaluated,
 };
 
 fn started(seed: u64, heap_seed: u64, parallel: u32) -> RunStarted {
@@ -37,6 +38,7 @@ fn started(seed: u64, heap_seed: u64, parallel: u32) -> RunStarted {
         heap_seed,
         prior: None,
         transferred_first: false,
+        engine: None,
     }
 }
 
@@ -129,6 +131,41 @@ fn parallel_results_are_released_in_iteration_order_and_resume_exactly() {
                 config.kernel
             );
         }
+    }
+}
+
+#[test]
+fn a_run_goes_on_with_the_engine_it_recorded_whatever_the_defaults() {
+    let branin_score = |o: &Order| Evaluation::score(branin(&o.proposal.unit));
+    let orders_of = |config: &RunStarted, log: &[TrialEvaluated]| {
+        let mut run = Run::resume(config.clone(), log, Limits::default()).unwrap();
+        drive(&mut run, branin_score)
+    };
+    // A run recorded before the settings were (schema v3) goes on with that era's engine,
+    // which is today's default: what it proposed before it still proposes.
+    let old = started(3, 5, 1);
+    let recorded = RunStarted {
+        engine: Some(Box::new(engram_bo::default_engine(old.infill))),
+        ..old.clone()
+    };
+    let (old_orders, _) = orders_of(&old, &[]);
+    assert_eq!(orders_of(&recorded, &[]).0, old_orders);
+    // A run started with other settings keeps them, from the start and after a resume.
+    let mut engine = EngineSettings::schema_v3(old.infill);
+    engine.search.evals_max = 150;
+    engine.schedule.refine_iters = 0;
+    engine.recommend = Recommend::Box { sd_weight: 0.5 };
+    let other = RunStarted {
+        engine: Some(Box::new(engine)),
+        ..old.clone()
+    };
+    let (orders, log) = orders_of(&other, &[]);
+    assert_ne!(
+        orders, old_orders,
+        "the recorded settings are not the defaults"
+    );
+    for cut in [7, 11] {
+        assert_eq!(orders_of(&other, &log[..cut]).0, orders[cut..].to_vec());
     }
 }
 

@@ -3,7 +3,7 @@
 use bincode::{Decode, Encode};
 
 use crate::envelope::{DecodeError, EncodeError, EVENT_BYTES_MAX};
-use crate::event::{Event, EventType, ObjectObservedV1, RunStartedV1, RunStartedV2};
+use crate::event::{Event, EventType, ObjectObservedV1, RunStartedV1, RunStartedV2, RunStartedV3};
 
 /// Turns an event's payload into bytes and back. The envelope around it (format, tag,
 /// version, length, checksum) is the same whatever the codec.
@@ -76,6 +76,10 @@ impl Codec for BincodeCodec {
         if ty == EventType::RunStarted && version == 2 {
             let v2: RunStartedV2 = take(ty, payload)?;
             return Ok(Event::RunStarted(v2.upgrade()));
+        }
+        if ty == EventType::RunStarted && version == 3 {
+            let v3: RunStartedV3 = take(ty, payload)?;
+            return Ok(Event::RunStarted(v3.upgrade()));
         }
         if ty == EventType::ObjectObserved && version == 1 {
             let v1: ObjectObservedV1 = take(ty, payload)?;

@@ -3,6 +3,7 @@
 use bincode::{Decode, Encode};
 use serde::{Deserialize, Serialize};
 
+use crate::engine::EngineSettings;
 use crate::space::{Budget, ParamSpace};
 
 /// Identifier of one optimisation run, unique within a log.
@@ -201,7 +202,8 @@ impl ObjectObservedV1 {
 /// v1 records decode with an empty arm and a heap seed derived from the run seed.
 /// Schema v3 added [`prior`](RunStarted::prior) and
 /// [`transferred_first`](RunStarted::transferred_first); older records decode without a
-/// prior, their transferred points last.
+/// prior, their transferred points last. Schema v4 added [`engine`](RunStarted::engine);
+/// older records decode without it.
 #[derive(Debug, Clone, PartialEq, Encode, Decode, Serialize, Deserialize)]
 pub struct RunStarted {
     /// The run's id.
@@ -243,6 +245,55 @@ pub struct RunStarted {
     /// closing it (the paper).
     #[serde(default)]
     pub transferred_first: bool,
+    /// The engine's other settings (`None`: a run recorded before schema v4, whose
+    /// engine is [`EngineSettings::schema_v3`] of its infill). Boxed: most events are
+    /// trials, and an [`Event`] is as large as its largest variant.
+    #[serde(default)]
+    pub engine: Option<Box<EngineSettings>>,
+}
+
+/// Schema v3 of [`RunStarted`], kept to decode old logs.
+#[derive(Debug, Clone, PartialEq, Decode)]
+pub(crate) struct RunStartedV3 {
+    pub run: RunId,
+    pub object: String,
+    pub space: ParamSpace,
+    pub budget: Budget,
+    pub seed: u64,
+    pub beta: f64,
+    pub infill: InfillKind,
+    pub kernel: KernelKind,
+    pub direction: Direction,
+    pub parallel: u32,
+    pub transferred: Vec<TransferredPoint>,
+    pub arm: String,
+    pub heap_seed: u64,
+    pub prior: Option<TransferPrior>,
+    pub transferred_first: bool,
+}
+
+impl RunStartedV3 {
+    /// The current event: the engine settings not recorded.
+    pub(crate) fn upgrade(self) -> RunStarted {
+        RunStarted {
+            run: self.run,
+            object: self.object,
+            space: self.space,
+            budget: self.budget,
+            seed: self.seed,
+            beta: self.beta,
+            infill: self.infill,
+            kernel: self.kernel,
+            direction: self.direction,
+            parallel: self.parallel,
+            transferred: self.transferred,
+            arm: self.arm,
+            heap_seed: self.heap_seed,
+            prior: self.prior,
+            transferred_first: self.transferred_first,
+            engine: None,
+        }
+    }
 }
 
 /// Schema v2 of [`RunStarted`], kept to decode old logs.
@@ -264,7 +315,8 @@ pub(crate) struct RunStartedV2 {
 }
 
 impl RunStartedV2 {
-    /// The v3 event: no prior, transferred points last.
+    /// The current event: no prior, transferred points last, the engine settings not
+    /// recorded.
     pub(crate) fn upgrade(self) -> RunStarted {
         RunStarted {
             run: self.run,
@@ -282,6 +334,7 @@ impl RunStartedV2 {
             heap_seed: self.heap_seed,
             prior: None,
             transferred_first: false,
+            engine: None,
         }
     }
 }
@@ -304,12 +357,13 @@ pub(crate) struct RunStartedV1 {
 
 impl RunStartedV1 {
     /// The current event: no arm, the heap seed a v2 run of this seed gets by default,
-    /// no prior.
+    /// no prior, the engine settings not recorded.
     pub(crate) fn upgrade(self) -> RunStarted {
         RunStarted {
             heap_seed: RunStarted::default_heap_seed(self.seed),
             prior: None,
             transferred_first: false,
+            engine: None,
             run: self.run,
             object: self.object,
             space: self.space,
@@ -546,7 +600,7 @@ impl EventType {
     /// The current schema version of this type's payload.
     pub fn schema_version(self) -> u16 {
         match self {
-            EventType::RunStarted => 3,
+            EventType::RunStarted => 4,
             EventType::ObjectObserved => 2,
             _ => 1,
         }

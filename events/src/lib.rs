@@ -34,6 +34,7 @@
 #![deny(missing_docs)]
 
 pub mod codec;
+pub mod engine;
 pub mod envelope;
 mod event;
 mod origin;
@@ -41,6 +42,7 @@ mod space;
 mod validate;
 
 pub use codec::{BincodeCodec, Codec};
+pub use engine::EngineSettings;
 pub use envelope::{DecodeError, EncodeError, Record};
 pub use event::{
     cloud_digest, Direction, EmbeddingComputed, Evaluation, Event, EventType, InfillKind,

@@ -1,5 +1,6 @@
 //! Well-formedness of events, checked before an event is appended and after it is decoded.
 
+use crate::engine::{EngineSettings, Recommend};
 use crate::event::{
     EmbeddingComputed, Event, ObjectObserved, RunFinished, RunStarted, TrialEvaluated,
     PRIOR_POINTS_MAX,
@@ -102,6 +103,18 @@ pub enum ValidationError {
         /// Its high bound.
         high: f64,
     },
+    /// A setting is outside the range its field allows.
+    #[error("{field}: {value} is outside [{low}, {high}]")]
+    OutOfRange {
+        /// The field.
+        field: &'static str,
+        /// The value.
+        value: f64,
+        /// The smallest value allowed.
+        low: f64,
+        /// The largest value allowed.
+        high: f64,
+    },
     /// Two parameters share a name.
     #[error("parameter name {0:?} appears twice")]
     DuplicateParam(String),
@@ -181,6 +194,25 @@ fn limit(field: &'static str, len: usize, max: usize) -> Result {
         return Err(ValidationError::TooMany { field, len, max });
     }
     Ok(())
+}
+
+/// Finite and within `[low, high]`.
+fn within(field: &'static str, value: f64, low: f64, high: f64) -> Result {
+    finite(field, value)?;
+    if !(low..=high).contains(&value) {
+        return Err(ValidationError::OutOfRange {
+            field,
+            value,
+            low,
+            high,
+        });
+    }
+    Ok(())
+}
+
+/// A count within `[low, high]`.
+fn count_within(field: &'static str, value: u32, low: u32, high: u32) -> Result {
+    within(field, f64::from(value), f64::from(low), f64::from(high))
 }
 
 fn message(field: &'static str, s: &str) -> Result {
@@ -281,6 +313,57 @@ impl RunStarted {
                 unit_vector("prior.unit_params", &p.unit_params, Some(self.space.dim()))?;
                 bounded("prior.score", p.score, SCORE_ABS_MAX)?;
             }
+        }
+        if let Some(engine) = &self.engine {
+            engine.validate()?;
+        }
+        Ok(())
+    }
+}
+
+impl EngineSettings {
+    /// Every setting within the range that keeps a proposal finite and affordable (a
+    /// record from outside, or a corrupt one, names the setting that is not).
+    fn validate(&self) -> Result {
+        within("engine.kappa", self.kappa, 0.0, 100.0)?;
+        if let Recommend::Box { sd_weight } = self.recommend {
+            within("engine.recommend.sd_weight", sd_weight, 0.0, 100.0)?;
+        }
+        let fit = &self.fit;
+        within("engine.fit.theta_min", fit.theta_min, 1e-6, 1e3)?;
+        within("engine.fit.theta_max", fit.theta_max, fit.theta_min, 1e3)?;
+        within("engine.fit.alpha_min", fit.alpha_min, 1e-9, 1.0 - 1e-12)?;
+        within(
+            "engine.fit.alpha_max",
+            fit.alpha_max,
+            fit.alpha_min,
+            1.0 - 1e-12,
+        )?;
+        count_within("engine.fit.screened", fit.screened, 1, 10_000)?;
+        count_within("engine.fit.starts", fit.starts, 1, fit.screened)?;
+        count_within("engine.fit.iters_max", fit.iters_max, 0, 10_000)?;
+        let search = &self.search;
+        within("engine.search.sigma0", search.sigma0, 1e-6, 1.0)?;
+        count_within("engine.search.evals_max", search.evals_max, 1, 10_000_000)?;
+        count_within("engine.search.restarts", search.restarts, 0, 1_000)?;
+        within("engine.search.tol_x", search.tol_x, 0.0, 1.0)?;
+        within("engine.search.tol_fun", search.tol_fun, 0.0, SCORE_ABS_MAX)?;
+        if let Some(popsize) = search.popsize {
+            count_within("engine.search.popsize", popsize, 2, 10_000)?;
+        }
+        count_within("engine.search.screen", search.screen, 0, 1_000_000)?;
+        let schedule = &self.schedule;
+        if let Some(growth) = schedule.anchor_growth {
+            within("engine.schedule.anchor_growth", growth, 1.0 + 1e-9, 1e3)?;
+        }
+        count_within(
+            "engine.schedule.refine_iters",
+            schedule.refine_iters,
+            0,
+            10_000,
+        )?;
+        if let Some(local_max) = schedule.local_max {
+            count_within("engine.schedule.local_max", local_max, 2, 1_000_000)?;
         }
         Ok(())
     }

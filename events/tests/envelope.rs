@@ -110,6 +110,37 @@ fn names_with_control_characters_are_refused() {
 }
 
 #[test]
+fn engine_settings_a_proposal_cannot_run_on_are_refused_by_name() {
+    let run_started = || {
+        samples::samples()
+            .into_iter()
+            .find_map(|e| match e {
+                Event::RunStarted(s) => Some(s),
+                _ => None,
+            })
+            .unwrap()
+    };
+    type Spoil = fn(&mut engram_events::EngineSettings);
+    let cases: [(&str, Spoil); 5] = [
+        ("engine.kappa", |e| e.kappa = f64::NAN),
+        ("engine.fit.theta_max", |e| {
+            e.fit.theta_max = e.fit.theta_min / 2.0
+        }),
+        ("engine.fit.starts", |e| e.fit.starts = 0),
+        ("engine.search.popsize", |e| e.search.popsize = Some(1)),
+        ("engine.schedule.anchor_growth", |e| {
+            e.schedule.anchor_growth = Some(1.0)
+        }),
+    ];
+    for (field, spoil) in cases {
+        let mut started = run_started();
+        spoil(started.engine.as_mut().unwrap());
+        let err = envelope::encode(0, 0, &Event::RunStarted(started)).unwrap_err();
+        assert!(err.to_string().contains(field), "{field}: {err}");
+    }
+}
+
+#[test]
 fn bad_spaces_name_the_problem() {
     let mut space = samples::space();
     space.params[1].low = 50.0;

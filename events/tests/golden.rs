@@ -62,11 +62,11 @@ fn golden_bytes_decode_to_the_samples() {
     }
 }
 
-/// The event a schema-v1 fixture decodes to, and today's sample of its type.
-fn v1_and_sample(ty: EventType) -> (engram_events::Event, engram_events::Event) {
+/// The event the schema-`version` fixture of `ty` decodes to, and today's sample of it.
+fn old_and_sample(ty: EventType, version: u16) -> (engram_events::Event, engram_events::Event) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/golden")
-        .join(format!("{}.v1.bin", ty.name()));
+        .join(format!("{}.v{version}.bin", ty.name()));
     let golden = std::fs::read(&path).unwrap();
     let record = envelope::decode(SEQ, &golden).unwrap();
     let sample = samples::samples()
@@ -74,6 +74,11 @@ fn v1_and_sample(ty: EventType) -> (engram_events::Event, engram_events::Event) 
         .find(|e| e.event_type() == ty)
         .unwrap();
     (record.event, sample)
+}
+
+/// The event a schema-v1 fixture decodes to, and today's sample of its type.
+fn v1_and_sample(ty: EventType) -> (engram_events::Event, engram_events::Event) {
+    old_and_sample(ty, 1)
 }
 
 #[test]
@@ -84,24 +89,29 @@ fn run_started_v1_decodes_with_no_arm_and_the_default_heap_seed() {
         s.heap_seed = engram_events::RunStarted::default_heap_seed(s.seed);
         s.prior = None;
         s.transferred_first = false;
+        s.engine = None;
     }
     assert_eq!(decoded, expected);
 }
 
 #[test]
 fn run_started_v2_decodes_without_a_prior_and_with_transferred_points_last() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/run_started.v2.bin");
-    let golden = std::fs::read(&path).unwrap();
-    let record = envelope::decode(SEQ, &golden).unwrap();
-    let mut expected = samples::samples()
-        .into_iter()
-        .find(|e| e.event_type() == EventType::RunStarted)
-        .unwrap();
+    let (decoded, mut expected) = old_and_sample(EventType::RunStarted, 2);
     if let engram_events::Event::RunStarted(s) = &mut expected {
         s.prior = None;
         s.transferred_first = false;
+        s.engine = None;
     }
-    assert_eq!(record.event, expected);
+    assert_eq!(decoded, expected);
+}
+
+#[test]
+fn run_started_v3_decodes_without_engine_settings() {
+    let (decoded, mut expected) = old_and_sample(EventType::RunStarted, 3);
+    if let engram_events::Event::RunStarted(s) = &mut expected {
+        s.engine = None;
+    }
+    assert_eq!(decoded, expected);
 }
 
 #[test]

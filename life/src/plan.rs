@@ -143,6 +143,7 @@ impl RunPlan {
             transferred_first: arm.transferred_first && !transferred.is_empty(),
             transferred,
             prior,
+            engine: Some(Box::new(engram_bo::default_engine(arm.infill))),
         }
     }
 }

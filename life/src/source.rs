@@ -236,6 +236,7 @@ mod tests {
                 heap_seed: run,
                 prior: None,
                 transferred_first: false,
+                engine: None,
             };
             let finished = RunFinished {
                 run,

@@ -44,6 +44,7 @@ fn started(run: u64, object: &str, from: Option<&str>) -> Event {
         heap_seed: 0,
         prior: None,
         transferred_first: false,
+        engine: None,
     })
 }
 

@@ -251,7 +251,7 @@ fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<R
         Direction::Maximize
     };
     // Validate the whole configuration before anything is recorded.
-    BoConfig::builder(space.dim())
+    let config = BoConfig::builder(space.dim())
         .budget(args.budget)
         .beta(args.beta)
         .infill(infill)
@@ -277,6 +277,7 @@ fn start_run(store: &Store, args: &Args, infill: InfillKind) -> anyhow::Result<R
         heap_seed: RunStarted::default_heap_seed(seed),
         prior: None,
         transferred_first: false,
+        engine: Some(Box::new(config.engine())),
     };
     store.append(&Event::RunStarted(started.clone()))?;
     eprintln!("run {run} on {} started (seed {seed})", started.object);

@@ -67,6 +67,11 @@ pub fn samples() -> Vec<Event> {
                 ],
             }),
             transferred_first: true,
+            engine: Some(Box::new(EngineSettings {
+                kappa: 2.5,
+                warp: engine::OutputWarp::YeoJohnson,
+                ..EngineSettings::schema_v3(InfillKind::ConfidenceBound)
+            })),
         }),
         Event::TrialEvaluated(TrialEvaluated {
             run: 3,

@@ -91,6 +91,7 @@ pub fn lifelong_log(seed: u64, runs: u64, trials_per_run: u32) -> Vec<Event> {
             heap_seed: 0,
             prior: None,
             transferred_first: false,
+            engine: None,
         }));
         for i in 0..trials_per_run {
             events.push(trial(&mut rng, run, i, Phase::Infill, 9));
