@@ -42,12 +42,18 @@ impl CmaesSettings {
 
 impl CmaesSettings {
     /// A single local run from its start (small first step, no restart): how the
-    /// recommendation refines the best evaluated point on the final model.
+    /// recommendation refines the best evaluated point on the final model. Spelled out
+    /// and frozen, not derived from [`CmaesSettings::default`]: a run's recorded engine
+    /// settings do not include it, so a changed default must not change it.
     pub fn local_search() -> CmaesSettings {
         CmaesSettings {
             sigma0: 0.05,
+            evals_max: 1_000,
             restarts: 0,
-            ..CmaesSettings::default()
+            tol_x: 1e-6,
+            tol_fun: 1e-9,
+            popsize: None,
+            screen: 512,
         }
     }
 }

@@ -61,6 +61,10 @@ pub enum ConfigError {
     /// Parallel proposals = 0.
     #[error("parallel proposals must be at least 1")]
     Parallel,
+    /// An engine setting outside the range a proposal can run on (the check a
+    /// `RunStarted` gets, [`EngineSettings::validate`]).
+    #[error("engine settings: {0}")]
+    Engine(engram_events::ValidationError),
     /// An anchor growth ≤ 1 or not finite, or a model cap below 2 points.
     #[error("model schedule {0:?}: anchor growth must be finite and > 1, the model cap ≥ 2")]
     Schedule(ModelSchedule),
@@ -163,7 +167,8 @@ impl BoConfig {
     }
 
     /// The settings of this engine a `RunStarted` records (beyond the event's own
-    /// fields), defaults resolved.
+    /// fields), defaults resolved. A count beyond `u32` is recorded as `u32::MAX`, which
+    /// validation refuses.
     pub fn engine(&self) -> EngineSettings {
         let GpSettings {
             kernel: _,
@@ -227,9 +232,8 @@ impl BoConfig {
         }
     }
 
-    /// The configuration a `RunStarted` event records: its engine settings, or for a
-    /// run recorded before they were, the engine of those builds
-    /// ([`EngineSettings::schema_v3`]).
+    /// The configuration a `RunStarted` event records: its engine settings, or where it
+    /// records none (every run of schema ≤ 3), [`EngineSettings::schema_v3`].
     pub fn from_run_started(e: &RunStarted) -> Result<BoConfig, ConfigError> {
         let engine = e
             .engine
@@ -557,6 +561,8 @@ impl BoConfigBuilder {
         {
             return Err(ConfigError::Schedule(s));
         }
+        // The rest of what a run records, by the event's ranges.
+        c.engine().validate().map_err(ConfigError::Engine)?;
         Ok(c)
     }
 }

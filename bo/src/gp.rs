@@ -120,8 +120,11 @@ fn prior_start(prior: HyperPrior, d: usize, settings: &GpSettings) -> Option<Hyp
         HyperPrior::DimensionScaled | HyperPrior::DimensionScaledLogShare => {
             let theta = (std::f64::consts::SQRT_2 + 0.5 * (d as f64).ln())
                 .exp()
-                .clamp(settings.theta_min, 0.9 * settings.theta_max);
-            let alpha = (1.0 - (-4.0f64).exp()).clamp(settings.alpha_min, settings.alpha_max);
+                .min(0.9 * settings.theta_max)
+                .max(settings.theta_min);
+            let alpha = (1.0 - (-4.0f64).exp())
+                .min(settings.alpha_max)
+                .max(settings.alpha_min);
             Some(Hyper {
                 theta: vec![theta; d],
                 alpha,
@@ -546,24 +549,35 @@ impl Gp {
             return Gp::fit_one(x, y, settings, rng).map(|(gp, _)| gp);
         }
         // Every kernel's fit draws from its own copy of the same stream, so the fits are
-        // independent and run on threads of their own, bit for bit what one after the
-        // other gives; the caller's stream then moves on as after one fit, so that its
-        // next draws are not the fit's again.
+        // independent: the first runs here, the others on threads of their own (here
+        // too, where a thread cannot be had), bit for bit what one after the other
+        // gives; the caller's stream then moves on as after one fit, so that its next
+        // draws are not the fit's again.
+        let fit = |kernel: Kernel| {
+            let mut own = rng.clone();
+            let one = settings.with_kernel(kernel.into());
+            (Gp::fit_one(x, y, &one, &mut own), own)
+        };
         let fits: Vec<(FitOutcome, Rng)> = std::thread::scope(|scope| {
-            let handles = SELECTED_AMONG.map(|kernel| {
-                let mut own = rng.clone();
-                scope.spawn(move || {
-                    let one = settings.with_kernel(kernel.into());
-                    (Gp::fit_one(x, y, &one, &mut own), own)
+            let others: Vec<_> = SELECTED_AMONG[1..]
+                .iter()
+                .map(|&kernel| {
+                    std::thread::Builder::new()
+                        .name(format!("gp-fit-{kernel:?}"))
+                        .spawn_scoped(scope, move || fit(kernel))
+                        .map_err(|_| kernel)
                 })
-            });
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join()
-                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-                })
-                .collect()
+                .collect();
+            let mut fits = vec![fit(SELECTED_AMONG[0])];
+            for other in others {
+                fits.push(match other {
+                    Ok(thread) => thread
+                        .join()
+                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+                    Err(kernel) => fit(kernel),
+                });
+            }
+            fits
         });
         let mut best: Option<(Gp, f64)> = None;
         let mut last_error = None;

@@ -81,9 +81,24 @@ fn every_setting_survives_the_trip_through_the_event() {
 }
 
 #[test]
+fn every_default_engine_passes_the_event_s_validation() {
+    for infill in EVERY_INFILL {
+        assert_eq!(default_engine(infill).validate(), Ok(()), "{infill:?}");
+    }
+}
+
+#[test]
 fn recorded_settings_the_engine_cannot_run_are_refused() {
     let mut engine = default_engine(InfillKind::ConfidenceBound);
     engine.kappa = f64::NAN;
     let built = BoConfig::builder(2).engine(&engine).build();
     assert!(matches!(built, Err(ConfigError::Kappa(_))), "{built:?}");
+    // What the event refuses, the builder refuses too.
+    let mut engine = default_engine(InfillKind::ConfidenceBound);
+    engine.search.evals_max = 10_000_000;
+    let built = BoConfig::builder(2).engine(&engine).build();
+    assert!(
+        matches!(&built, Err(ConfigError::Engine(e)) if e.to_string().contains("evals_max")),
+        "{built:?}"
+    );
 }

@@ -291,11 +291,20 @@ fn a_selected_kernel_is_the_fit_of_highest_posterior() {
             ..GpSettings::default()
         };
         let fit_rng = Rng::new(5);
-        let selected = Gp::fit(&x, y, &settings, &mut fit_rng.clone()).unwrap();
+        let mut after_selection = fit_rng.clone();
+        let selected = Gp::fit(&x, y, &settings, &mut after_selection).unwrap();
         let mut best = f64::NEG_INFINITY;
         for kernel in SELECTED_AMONG {
             let one = settings.with_kernel(kernel.into());
-            let gp = Gp::fit(&x, y, &one, &mut fit_rng.clone()).unwrap();
+            let mut after_one = fit_rng.clone();
+            let gp = Gp::fit(&x, y, &one, &mut after_one).unwrap();
+            // The caller's stream moves on as after one fit (the kernels' fits run on
+            // threads, each from its own copy of the stream).
+            assert_eq!(
+                after_one.clone().next_u64(),
+                after_selection.clone().next_u64(),
+                "{kernel:?}"
+            );
             let posterior = log_posterior(&x, y, &one, gp.hyper());
             if kernel == selected.kernel() {
                 // The same fit as the kernel alone, from the same random stream.

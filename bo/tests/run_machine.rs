@@ -170,6 +170,28 @@ fn a_run_goes_on_with_the_engine_it_recorded_whatever_the_defaults() {
 }
 
 #[test]
+fn a_narrow_length_scale_range_that_passes_validation_runs_to_the_end() {
+    // Regression: the prior's first start clamped into [θ_min, 0.9 θ_max], which
+    // panicked where θ_min > 0.9 θ_max.
+    let mut engine = EngineSettings::schema_v3(InfillKind::ConfidenceBound);
+    engine.fit.theta_min = 1.0;
+    engine.fit.theta_max = 1.05;
+    let narrow = RunStarted {
+        infill: InfillKind::ConfidenceBound,
+        kernel: KernelKind::Selected,
+        engine: Some(Box::new(engine)),
+        ..started(3, 5, 1)
+    };
+    assert_eq!(
+        engram_events::Event::RunStarted(narrow.clone()).validate(),
+        Ok(())
+    );
+    let mut run = Run::resume(narrow, &[], Limits::default()).unwrap();
+    let (orders, _) = drive(&mut run, |o| Evaluation::score(branin(&o.proposal.unit)));
+    assert_eq!(orders.len(), 14);
+}
+
+#[test]
 fn a_batch_never_reaches_into_the_final_phase() {
     let mut run = Run::resume(started(9, 9, 4), &[], Limits::default()).unwrap();
     let mut batch = Vec::new();

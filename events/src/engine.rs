@@ -87,9 +87,12 @@ pub struct ScheduleSettings {
 }
 
 impl EngineSettings {
-    /// The engine every run of `infill` recorded before [`RunStarted`](crate::RunStarted)
-    /// schema v4 ran with (the defaults of the builds that wrote schema v3): how an old
-    /// run without recorded settings is resumed. Frozen: never change these values.
+    /// The engine a run of `infill` that records no settings goes on with — every run of
+    /// [`RunStarted`](crate::RunStarted) schema ≤ 3: the defaults of the last build that
+    /// wrote schema v3 (3bc636a). Runs recorded by earlier builds may have run another
+    /// engine (before e55c1eb the confidence bound had κ = 2 and recommended an evaluated
+    /// point; before 5d7cf63 it ignored counts) and resume with this one. Frozen: never
+    /// change these values.
     pub fn schema_v3(infill: InfillKind) -> EngineSettings {
         let paper = infill == InfillKind::EqiPaperCompat;
         let cb = infill == InfillKind::ConfidenceBound;

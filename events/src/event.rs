@@ -245,8 +245,8 @@ pub struct RunStarted {
     /// closing it (the paper).
     #[serde(default)]
     pub transferred_first: bool,
-    /// The engine's other settings (`None`: a run recorded before schema v4, whose
-    /// engine is [`EngineSettings::schema_v3`] of its infill). Boxed: most events are
+    /// The engine's other settings (`None`: not recorded, as in every run of schema
+    /// ≤ 3; such a run goes on with [`EngineSettings::schema_v3`] of its infill). Boxed: most events are
     /// trials, and an [`Event`] is as large as its largest variant.
     #[serde(default)]
     pub engine: Option<Box<EngineSettings>>,

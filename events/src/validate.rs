@@ -322,36 +322,43 @@ impl RunStarted {
 }
 
 impl EngineSettings {
-    /// Every setting within the range that keeps a proposal finite and affordable (a
-    /// record from outside, or a corrupt one, names the setting that is not).
-    fn validate(&self) -> Result {
+    /// Checks every setting is within the range that keeps a proposal finite and
+    /// affordable — at most about 100× the defaults' work — so that a record from
+    /// outside, or a corrupt one, is refused by the name of the setting, never run.
+    pub fn validate(&self) -> Result {
         within("engine.kappa", self.kappa, 0.0, 100.0)?;
         if let Recommend::Box { sd_weight } = self.recommend {
             within("engine.recommend.sd_weight", sd_weight, 0.0, 100.0)?;
         }
         let fit = &self.fit;
         within("engine.fit.theta_min", fit.theta_min, 1e-6, 1e3)?;
-        within("engine.fit.theta_max", fit.theta_max, fit.theta_min, 1e3)?;
-        within("engine.fit.alpha_min", fit.alpha_min, 1e-9, 1.0 - 1e-12)?;
+        // Strictly wider than a point: the fit works on ln θ between the bounds.
+        within(
+            "engine.fit.theta_max",
+            fit.theta_max,
+            fit.theta_min * 1.001,
+            1e3,
+        )?;
+        within("engine.fit.alpha_min", fit.alpha_min, 1e-9, 1.0 - 1e-6)?;
         within(
             "engine.fit.alpha_max",
             fit.alpha_max,
-            fit.alpha_min,
+            fit.alpha_min + 1e-7,
             1.0 - 1e-12,
         )?;
-        count_within("engine.fit.screened", fit.screened, 1, 10_000)?;
-        count_within("engine.fit.starts", fit.starts, 1, fit.screened)?;
-        count_within("engine.fit.iters_max", fit.iters_max, 0, 10_000)?;
+        count_within("engine.fit.screened", fit.screened, 1, 1_000)?;
+        count_within("engine.fit.starts", fit.starts, 1, 64)?;
+        count_within("engine.fit.iters_max", fit.iters_max, 0, 1_000)?;
         let search = &self.search;
         within("engine.search.sigma0", search.sigma0, 1e-6, 1.0)?;
-        count_within("engine.search.evals_max", search.evals_max, 1, 10_000_000)?;
-        count_within("engine.search.restarts", search.restarts, 0, 1_000)?;
+        count_within("engine.search.evals_max", search.evals_max, 1, 100_000)?;
+        count_within("engine.search.restarts", search.restarts, 0, 20)?;
         within("engine.search.tol_x", search.tol_x, 0.0, 1.0)?;
         within("engine.search.tol_fun", search.tol_fun, 0.0, SCORE_ABS_MAX)?;
         if let Some(popsize) = search.popsize {
-            count_within("engine.search.popsize", popsize, 2, 10_000)?;
+            count_within("engine.search.popsize", popsize, 2, 1_000)?;
         }
-        count_within("engine.search.screen", search.screen, 0, 1_000_000)?;
+        count_within("engine.search.screen", search.screen, 0, 65_536)?;
         let schedule = &self.schedule;
         if let Some(growth) = schedule.anchor_growth {
             within("engine.schedule.anchor_growth", growth, 1.0 + 1e-9, 1e3)?;
@@ -360,10 +367,10 @@ impl EngineSettings {
             "engine.schedule.refine_iters",
             schedule.refine_iters,
             0,
-            10_000,
+            1_000,
         )?;
         if let Some(local_max) = schedule.local_max {
-            count_within("engine.schedule.local_max", local_max, 2, 1_000_000)?;
+            count_within("engine.schedule.local_max", local_max, 2, 100_000)?;
         }
         Ok(())
     }

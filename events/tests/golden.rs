@@ -172,3 +172,55 @@ fn kernel_variants_keep_their_numbers() {
         );
     }
 }
+
+#[test]
+fn engine_setting_variants_keep_their_numbers() {
+    // Runs of schema v4 hold these indices; a new variant goes last.
+    use engram_events::engine::{BatchStrategy, HyperPrior, OutputWarp, Recommend, Variance};
+    let config = bincode::config::standard();
+    let of = |v: Vec<u8>| v[0];
+    assert_eq!(
+        of(bincode::encode_to_vec(HyperPrior::Flat, config).unwrap()),
+        0
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(HyperPrior::DimensionScaled, config).unwrap()),
+        1
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(HyperPrior::DimensionScaledLogShare, config).unwrap()),
+        2
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(Variance::Profiled, config).unwrap()),
+        0
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(Variance::UnitSignal, config).unwrap()),
+        1
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(Recommend::Evaluated, config).unwrap()),
+        0
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(Recommend::Box { sd_weight: 1.0 }, config).unwrap()),
+        1
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(BatchStrategy::KrigingBeliever, config).unwrap()),
+        0
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(BatchStrategy::ConstantLiar, config).unwrap()),
+        1
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(OutputWarp::None, config).unwrap()),
+        0
+    );
+    assert_eq!(
+        of(bincode::encode_to_vec(OutputWarp::YeoJohnson, config).unwrap()),
+        1
+    );
+}

@@ -129,6 +129,15 @@ pub fn from_line(line: &str) -> Result<Line, String> {
                 e.arm.clear();
                 e.heap_seed = engram_events::RunStarted::default_heap_seed(e.seed);
             }
+            if raw.schema < 3 {
+                // As the binary decoders of schema ≤ 2 do: no prior, transferred last.
+                e.prior = None;
+                e.transferred_first = false;
+            }
+            if raw.schema < 4 {
+                // As the binary decoders of schema ≤ 3 do: no engine settings recorded.
+                e.engine = None;
+            }
             Event::RunStarted(e)
         }
         EventType::TrialEvaluated => Event::TrialEvaluated(serde_json::from_value(p).map_err(bad)?),

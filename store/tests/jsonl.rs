@@ -163,3 +163,37 @@ fn an_export_written_before_run_started_v2_still_imports() {
     );
     assert_eq!(started.arm, "");
 }
+
+#[test]
+fn a_schema_3_line_imports_without_engine_settings_whatever_it_carries() {
+    // As the binary v3 decoder does: schema ≤ 3 records no engine settings, so a line
+    // that claims schema 3 and carries some does not bring them in.
+    let a = tempfile::tempdir().unwrap();
+    let store = Store::open(a.path()).unwrap();
+    store.append_batch(&common::lifelong_log(21, 1, 3)).unwrap();
+    let engine = engram_events::EngineSettings::schema_v3(engram_events::InfillKind::Eqi);
+    let old: String = export_to_string(&store)
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            if v["type"] == "run_started" {
+                v["schema"] = 3.into();
+                v["payload"]["engine"] = serde_json::to_value(&engine).unwrap();
+            }
+            v.to_string() + "\n"
+        })
+        .collect();
+    let b = tempfile::tempdir().unwrap();
+    let copy = Store::open(b.path()).unwrap();
+    jsonl::import(&copy, old.as_bytes()).unwrap();
+    let engines: Vec<_> = copy
+        .read_from(0)
+        .map(Result::unwrap)
+        .filter_map(|r| match r.event {
+            engram_events::Event::RunStarted(s) => Some(s.engine),
+            _ => None,
+        })
+        .collect();
+    assert!(!engines.is_empty());
+    assert!(engines.iter().all(Option::is_none), "{engines:?}");
+}
