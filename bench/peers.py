@@ -147,7 +147,17 @@ FUNCTIONS = {
 H6_OPT_X0 = 0.20169
 FUNCTIONS["hartmann6edge"] = (6, lambda u: FUNCTIONS["hartmann6"][1]([H6_OPT_X0 * u[0], *u[1:]]),
                               -3.32236801141551, None, False)
-OPTIONAL_FUNCTIONS = {"hartmann6edge"}
+# Styblinski-Tang-4 with its first side cut at x0 = -2 (instead of -5), short of the
+# optimum's -2.9035: the constrained optimum lies on that bound where the function's
+# slope is not zero (18.5 per unit of x0), unlike hartmann6edge's, whose bound passes
+# through the unconstrained optimum. What a rule that keeps a point off the bounds costs
+# shows here first.
+STYB_EDGE_LOW = -2.0
+FUNCTIONS["styblinski4edge"] = (
+    4, lambda u: styblinski_tang([(STYB_EDGE_LOW + 7.0 * u[0] + 5.0) / 10.0, *u[1:]]),
+    0.5 * (STYB_EDGE_LOW ** 4 - 16 * STYB_EDGE_LOW ** 2 + 5 * STYB_EDGE_LOW) - 39.16616570377142 * 3,
+    None, False)
+OPTIONAL_FUNCTIONS = {"hartmann6edge", "styblinski4edge"}
 
 
 # The simulated cell: tuning the 9-parameter grasp pipeline for one part, each
@@ -684,8 +694,8 @@ def main():
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--functions", default=",".join(f for f in FUNCTIONS
                                                     if not f.startswith("cell:") and f not in OPTIONAL_FUNCTIONS),
-                    help="comma-separated; the simulated cell is cell:peg, cell:hex-nut, and hartmann6edge "
-                         "(Hartmann-6 with its optimum on a bound) is one more (none in the default)")
+                    help="comma-separated; the simulated cell is cell:peg, cell:hex-nut; hartmann6edge and "
+                         "styblinski4edge (optima on a bound, slope 0 and not) are two more (none in the default)")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--table", action="store_true", help="only print the tables of stored results")
     ap.add_argument("--results", default=os.path.join(OUT, "results.jsonl"), help="the JSON-lines store")
