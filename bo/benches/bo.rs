@@ -6,7 +6,10 @@
 //! `ENGRAM_BENCH_SEEDS=3`). Prints, per n, the median and the mean over the window of
 //! every seed, for Engram's default engine and for the paper's (`--paper-compat`: a full
 //! maximum-likelihood fit on every point at every proposal, CMA-ES with 2 000
-//! evaluations from the best point).
+//! evaluations from the best point). A window's first proposal fits its anchor afresh
+//! (the replayed run has no cached fit), so its mean counts more anchor fits than a run
+//! meets; the second table times whole runs from their first proposal to n =
+//! `ENGRAM_BENCH_RUN_MAX` (default 160), each anchor fit where the run meets it.
 
 use std::time::{Duration, Instant};
 
@@ -88,6 +91,38 @@ fn window(mut opt: Optimizer, q: usize, seed: u64) -> Vec<Duration> {
     times
 }
 
+/// A whole run of the default engine from its initial design to `n_max` points, every
+/// proposal timed: (points told before it, time).
+fn whole_run(n_max: u32, seed: u64) -> Vec<(u32, Duration)> {
+    let config = BoConfig::builder(9)
+        .budget(Budget {
+            init: INIT,
+            infill: n_max - INIT,
+            final_evals: 0,
+        })
+        .seed(seed)
+        .infill(InfillKind::ConfidenceBound)
+        .kernel(engine_kernel(InfillKind::ConfidenceBound))
+        .build()
+        .expect("a valid bench configuration");
+    let mut opt = Optimizer::new(config);
+    let mut rng = Rng::new(seed + 300);
+    let mut times = Vec::new();
+    for n in 0..n_max {
+        let t = Instant::now();
+        let Some(p) = opt.ask().expect("a proposal") else {
+            break;
+        };
+        if n >= INIT {
+            times.push((n, t.elapsed()));
+        }
+        let score = success_rate(&p.unit, &mut rng);
+        opt.tell(p.iteration, &Evaluation::score(score))
+            .expect("tell");
+    }
+    times
+}
+
 fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
@@ -133,5 +168,31 @@ fn main() {
             summary(paper)
         };
         println!("{n:>6} | {} | {} | {paper}", summary(one), summary(four));
+    }
+    let run_max: u32 = std::env::var("ENGRAM_BENCH_RUN_MAX")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(160)
+        .max(INIT + 1);
+    let runs: Vec<Vec<(u32, Duration)>> = (0..seeds).map(|s| whole_run(run_max, s)).collect();
+    println!();
+    println!("ms per proposal over whole runs of the default engine (q = 1), d = 9, {seeds} seeds");
+    println!("{:>11} | {:>8} {:>8}", "n", "median", "mean");
+    let mut edges: Vec<u32> = [INIT, 50, 80, 160, 320, 500, 1000]
+        .into_iter()
+        .filter(|&e| e < run_max)
+        .collect();
+    edges.push(run_max);
+    for pair in edges.windows(2) {
+        let (from, to) = (pair[0], pair[1]);
+        let bucket: Vec<Duration> = runs
+            .iter()
+            .flatten()
+            .filter(|(n, _)| (from..to).contains(n))
+            .map(|(_, t)| *t)
+            .collect();
+        if !bucket.is_empty() {
+            println!("{:>11} | {}", format!("{from}–{}", to - 1), summary(bucket));
+        }
     }
 }
