@@ -300,7 +300,7 @@ pub fn summary(event: &Event) -> String {
             source_name(Some(&e.source))
         ),
         Event::RunStarted(e) => format!(
-            "run {} on {}: {}-d, budget {}/{}/{}, seed {}, {} transferred",
+            "run {} on {}: {}-d, budget {}/{}/{}, seed {}, {} transferred, {:?} {:?}, {}",
             e.run,
             e.object,
             e.space.dim(),
@@ -308,7 +308,14 @@ pub fn summary(event: &Event) -> String {
             e.budget.infill,
             e.budget.final_evals,
             e.seed,
-            e.transferred.len()
+            e.transferred.len(),
+            e.infill,
+            e.kernel,
+            if e.engine.is_some() {
+                "engine settings recorded"
+            } else {
+                "engine settings not recorded (schema-v3 defaults)"
+            }
         ),
         Event::TrialEvaluated(e) => match (&e.score, &e.failure) {
             (Some(s), _) => format!(
