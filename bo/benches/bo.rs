@@ -32,23 +32,7 @@ const INIT: u32 = 18;
 /// A run with `n` trials already told (replayed from synthetic events, so that large n
 /// costs no proposals), ready to propose.
 fn run_at(n: u32, seed: u64, paper: bool) -> Optimizer {
-    let builder = BoConfig::builder(9)
-        .budget(Budget {
-            init: INIT,
-            infill: n + 4 * WINDOW,
-            final_evals: 0,
-        })
-        .seed(seed);
-    // Engram's engine as `engram optimize` runs it by default, or the paper's.
-    let builder = if paper {
-        builder.infill(InfillKind::EqiPaperCompat)
-    } else {
-        builder
-            .infill(InfillKind::ConfidenceBound)
-            .kernel(engine_kernel(InfillKind::ConfidenceBound))
-    };
-    let config = builder.build().expect("a valid bench configuration");
-    let mut opt = Optimizer::new(config);
+    let mut opt = Optimizer::new(config(n + 4 * WINDOW, seed, paper));
     let mut rng = Rng::new(seed + 100);
     for iteration in 0..n {
         let unit: Vec<f64> = (0..9).map(|_| rng.uniform()).collect();
@@ -74,6 +58,26 @@ fn run_at(n: u32, seed: u64, paper: bool) -> Optimizer {
     opt
 }
 
+/// A 9-D run of `infill` proposals after the initial design, no final phase: Engram's
+/// engine as `engram optimize` runs it by default, or the paper's.
+fn config(infill: u32, seed: u64, paper: bool) -> BoConfig {
+    let builder = BoConfig::builder(9)
+        .budget(Budget {
+            init: INIT,
+            infill,
+            final_evals: 0,
+        })
+        .seed(seed);
+    let builder = if paper {
+        builder.infill(InfillKind::EqiPaperCompat)
+    } else {
+        builder
+            .infill(InfillKind::ConfidenceBound)
+            .kernel(engine_kernel(InfillKind::ConfidenceBound))
+    };
+    builder.build().expect("a valid bench configuration")
+}
+
 /// Times `WINDOW` proposals (or batches of `q`) told as they come; per-proposal times.
 fn window(mut opt: Optimizer, q: usize, seed: u64) -> Vec<Duration> {
     let mut rng = Rng::new(seed + 200);
@@ -94,18 +98,7 @@ fn window(mut opt: Optimizer, q: usize, seed: u64) -> Vec<Duration> {
 /// A whole run of the default engine from its initial design to `n_max` points, every
 /// proposal timed: (points told before it, time).
 fn whole_run(n_max: u32, seed: u64) -> Vec<(u32, Duration)> {
-    let config = BoConfig::builder(9)
-        .budget(Budget {
-            init: INIT,
-            infill: n_max - INIT,
-            final_evals: 0,
-        })
-        .seed(seed)
-        .infill(InfillKind::ConfidenceBound)
-        .kernel(engine_kernel(InfillKind::ConfidenceBound))
-        .build()
-        .expect("a valid bench configuration");
-    let mut opt = Optimizer::new(config);
+    let mut opt = Optimizer::new(config(n_max - INIT, seed, false));
     let mut rng = Rng::new(seed + 300);
     let mut times = Vec::new();
     for n in 0..n_max {

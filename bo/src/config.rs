@@ -170,64 +170,14 @@ impl BoConfig {
     /// fields), defaults resolved. A count beyond `u32` is recorded as `u32::MAX`, which
     /// validation refuses.
     pub fn engine(&self) -> EngineSettings {
-        let GpSettings {
-            kernel: _,
-            theta_min,
-            theta_max,
-            alpha_min,
-            alpha_max,
-            screened,
-            starts,
-            iters_max,
-            prior,
-            variance,
-            noise_variance: _,
-        } = self.gp.clone();
-        let CmaesSettings {
-            sigma0,
-            evals_max,
-            restarts,
-            tol_x,
-            tol_fun,
-            popsize,
-            screen,
-        } = self.cmaes;
-        let ModelSchedule {
-            anchor_growth,
-            refine_iters,
-            local_max,
-        } = self.schedule;
-        let count = |n: usize| u32::try_from(n).unwrap_or(u32::MAX);
         EngineSettings {
             kappa: self.kappa,
             batch: self.batch,
             recommend: self.recommend(),
             reported_noise: self.reported_noise(),
-            fit: FitSettings {
-                theta_min,
-                theta_max,
-                alpha_min,
-                alpha_max,
-                screened: count(screened),
-                starts: count(starts),
-                iters_max: count(iters_max),
-                prior,
-                variance,
-            },
-            search: SearchSettings {
-                sigma0,
-                evals_max: count(evals_max),
-                restarts: count(restarts),
-                tol_x,
-                tol_fun,
-                popsize: popsize.map(count),
-                screen: count(screen),
-            },
-            schedule: ScheduleSettings {
-                anchor_growth,
-                refine_iters: count(refine_iters),
-                local_max: local_max.map(count),
-            },
+            fit: fit_record(&self.gp),
+            search: search_record(&self.cmaes),
+            schedule: schedule_record(&self.schedule),
             warp: self.warp,
         }
     }
@@ -430,49 +380,15 @@ impl BoConfigBuilder {
     /// Every engine setting at once, as a `RunStarted` records them (after
     /// [`Self::infill`], which this overrides).
     pub fn engine(mut self, engine: &EngineSettings) -> Self {
-        let EngineSettings {
-            kappa,
-            batch,
-            recommend,
-            reported_noise,
-            fit,
-            search,
-            schedule,
-            warp,
-        } = engine.clone();
         let c = &mut self.config;
-        c.kappa = kappa;
-        c.batch = batch;
-        c.recommend = Some(recommend);
-        c.reported_noise = Some(reported_noise);
-        c.gp = GpSettings {
-            kernel: c.gp.kernel,
-            theta_min: fit.theta_min,
-            theta_max: fit.theta_max,
-            alpha_min: fit.alpha_min,
-            alpha_max: fit.alpha_max,
-            screened: fit.screened as usize,
-            starts: fit.starts as usize,
-            iters_max: fit.iters_max as usize,
-            prior: fit.prior,
-            variance: fit.variance,
-            noise_variance: None,
-        };
-        c.cmaes = CmaesSettings {
-            sigma0: search.sigma0,
-            evals_max: search.evals_max as usize,
-            restarts: search.restarts as usize,
-            tol_x: search.tol_x,
-            tol_fun: search.tol_fun,
-            popsize: search.popsize.map(|p| p as usize),
-            screen: search.screen as usize,
-        };
-        c.schedule = ModelSchedule {
-            anchor_growth: schedule.anchor_growth,
-            refine_iters: schedule.refine_iters as usize,
-            local_max: schedule.local_max.map(|m| m as usize),
-        };
-        c.warp = warp;
+        c.kappa = engine.kappa;
+        c.batch = engine.batch;
+        c.recommend = Some(engine.recommend);
+        c.reported_noise = Some(engine.reported_noise);
+        c.gp = fit_settings(&engine.fit, c.gp.kernel);
+        c.cmaes = search_settings(&engine.search);
+        c.schedule = schedule_settings(&engine.schedule);
+        c.warp = engine.warp;
         self
     }
 
@@ -564,6 +480,115 @@ impl BoConfigBuilder {
         // The rest of what a run records, by the event's ranges.
         c.engine().validate().map_err(ConfigError::Engine)?;
         Ok(c)
+    }
+}
+
+/// A count as the event records it (beyond `u32`: `u32::MAX`, which validation refuses).
+fn count(n: usize) -> u32 {
+    u32::try_from(n).unwrap_or(u32::MAX)
+}
+
+/// The fit settings a `RunStarted` records (the kernel is the event's own field, the
+/// known noise is data set per fit).
+fn fit_record(gp: &GpSettings) -> FitSettings {
+    let GpSettings {
+        kernel: _,
+        theta_min,
+        theta_max,
+        alpha_min,
+        alpha_max,
+        screened,
+        starts,
+        iters_max,
+        prior,
+        variance,
+        noise_variance: _,
+    } = *gp;
+    FitSettings {
+        theta_min,
+        theta_max,
+        alpha_min,
+        alpha_max,
+        screened: count(screened),
+        starts: count(starts),
+        iters_max: count(iters_max),
+        prior,
+        variance,
+    }
+}
+
+/// The GP settings of recorded fit settings, with `kernel`.
+fn fit_settings(fit: &FitSettings, kernel: KernelKind) -> GpSettings {
+    GpSettings {
+        kernel,
+        theta_min: fit.theta_min,
+        theta_max: fit.theta_max,
+        alpha_min: fit.alpha_min,
+        alpha_max: fit.alpha_max,
+        screened: fit.screened as usize,
+        starts: fit.starts as usize,
+        iters_max: fit.iters_max as usize,
+        prior: fit.prior,
+        variance: fit.variance,
+        noise_variance: None,
+    }
+}
+
+/// The acquisition search settings a `RunStarted` records.
+fn search_record(cmaes: &CmaesSettings) -> SearchSettings {
+    let CmaesSettings {
+        sigma0,
+        evals_max,
+        restarts,
+        tol_x,
+        tol_fun,
+        popsize,
+        screen,
+    } = *cmaes;
+    SearchSettings {
+        sigma0,
+        evals_max: count(evals_max),
+        restarts: count(restarts),
+        tol_x,
+        tol_fun,
+        popsize: popsize.map(count),
+        screen: count(screen),
+    }
+}
+
+/// The CMA-ES settings of recorded search settings.
+fn search_settings(search: &SearchSettings) -> CmaesSettings {
+    CmaesSettings {
+        sigma0: search.sigma0,
+        evals_max: search.evals_max as usize,
+        restarts: search.restarts as usize,
+        tol_x: search.tol_x,
+        tol_fun: search.tol_fun,
+        popsize: search.popsize.map(|p| p as usize),
+        screen: search.screen as usize,
+    }
+}
+
+/// The refit schedule a `RunStarted` records.
+fn schedule_record(schedule: &ModelSchedule) -> ScheduleSettings {
+    let ModelSchedule {
+        anchor_growth,
+        refine_iters,
+        local_max,
+    } = *schedule;
+    ScheduleSettings {
+        anchor_growth,
+        refine_iters: count(refine_iters),
+        local_max: local_max.map(count),
+    }
+}
+
+/// The model schedule of a recorded one.
+fn schedule_settings(schedule: &ScheduleSettings) -> ModelSchedule {
+    ModelSchedule {
+        anchor_growth: schedule.anchor_growth,
+        refine_iters: schedule.refine_iters as usize,
+        local_max: schedule.local_max.map(|m| m as usize),
     }
 }
 

@@ -177,50 +177,25 @@ fn kernel_variants_keep_their_numbers() {
 fn engine_setting_variants_keep_their_numbers() {
     // Runs of schema v4 hold these indices; a new variant goes last.
     use engram_events::engine::{BatchStrategy, HyperPrior, OutputWarp, Recommend, Variance};
-    let config = bincode::config::standard();
-    let of = |v: Vec<u8>| v[0];
+    fn index(value: impl bincode::Encode) -> u8 {
+        bincode::encode_to_vec(value, bincode::config::standard()).unwrap()[0]
+    }
+    let priors = [
+        HyperPrior::Flat,
+        HyperPrior::DimensionScaled,
+        HyperPrior::DimensionScaledLogShare,
+    ];
+    assert_eq!(priors.map(index), [0, 1, 2]);
     assert_eq!(
-        of(bincode::encode_to_vec(HyperPrior::Flat, config).unwrap()),
-        0
+        [Variance::Profiled, Variance::UnitSignal].map(index),
+        [0, 1]
     );
+    let recommend = [Recommend::Evaluated, Recommend::Box { sd_weight: 1.0 }];
+    assert_eq!(recommend.map(index), [0, 1]);
+    let batch = [BatchStrategy::KrigingBeliever, BatchStrategy::ConstantLiar];
+    assert_eq!(batch.map(index), [0, 1]);
     assert_eq!(
-        of(bincode::encode_to_vec(HyperPrior::DimensionScaled, config).unwrap()),
-        1
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(HyperPrior::DimensionScaledLogShare, config).unwrap()),
-        2
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(Variance::Profiled, config).unwrap()),
-        0
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(Variance::UnitSignal, config).unwrap()),
-        1
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(Recommend::Evaluated, config).unwrap()),
-        0
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(Recommend::Box { sd_weight: 1.0 }, config).unwrap()),
-        1
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(BatchStrategy::KrigingBeliever, config).unwrap()),
-        0
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(BatchStrategy::ConstantLiar, config).unwrap()),
-        1
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(OutputWarp::None, config).unwrap()),
-        0
-    );
-    assert_eq!(
-        of(bincode::encode_to_vec(OutputWarp::YeoJohnson, config).unwrap()),
-        1
+        [OutputWarp::None, OutputWarp::YeoJohnson].map(index),
+        [0, 1]
     );
 }

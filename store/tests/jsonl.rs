@@ -127,21 +127,20 @@ fn a_run_id_near_the_end_of_u64_is_refused() {
     assert_eq!(copy.next_seq(), 0);
 }
 
-#[test]
-fn an_export_written_before_run_started_v2_still_imports() {
+/// The `RunStarted` events of a lifelong log exported, its `run_started` lines passed
+/// through `edit` (what an older Engram wrote, say), and imported into a fresh store.
+fn run_starts_imported_after(
+    edit: impl Fn(&mut serde_json::Value),
+) -> Vec<engram_events::RunStarted> {
     let a = tempfile::tempdir().unwrap();
     let store = Store::open(a.path()).unwrap();
     store.append_batch(&common::lifelong_log(21, 1, 3)).unwrap();
-    // What an older Engram wrote: run_started at schema 1, without arm and heap_seed.
     let old: String = export_to_string(&store)
         .lines()
         .map(|l| {
             let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
             if v["type"] == "run_started" {
-                v["schema"] = 1.into();
-                let p = v["payload"].as_object_mut().unwrap();
-                p.remove("arm");
-                p.remove("heap_seed");
+                edit(&mut v);
             }
             v.to_string() + "\n"
         })
@@ -149,51 +148,44 @@ fn an_export_written_before_run_started_v2_still_imports() {
     let b = tempfile::tempdir().unwrap();
     let copy = Store::open(b.path()).unwrap();
     jsonl::import(&copy, old.as_bytes()).unwrap();
-    let started = copy
+    let starts: Vec<_> = copy
         .read_from(0)
         .map(Result::unwrap)
-        .find_map(|r| match r.event {
+        .filter_map(|r| match r.event {
             engram_events::Event::RunStarted(s) => Some(s),
             _ => None,
         })
-        .unwrap();
-    assert_eq!(
-        started.heap_seed,
-        engram_events::RunStarted::default_heap_seed(started.seed)
-    );
-    assert_eq!(started.arm, "");
+        .collect();
+    assert!(!starts.is_empty());
+    starts
+}
+
+#[test]
+fn an_export_written_before_run_started_v2_still_imports() {
+    // What an older Engram wrote: run_started at schema 1, without arm and heap_seed.
+    let starts = run_starts_imported_after(|v| {
+        v["schema"] = 1.into();
+        let p = v["payload"].as_object_mut().unwrap();
+        p.remove("arm");
+        p.remove("heap_seed");
+    });
+    for started in starts {
+        assert_eq!(
+            started.heap_seed,
+            engram_events::RunStarted::default_heap_seed(started.seed)
+        );
+        assert_eq!(started.arm, "");
+    }
 }
 
 #[test]
 fn a_schema_3_line_imports_without_engine_settings_whatever_it_carries() {
     // As the binary v3 decoder does: schema ≤ 3 records no engine settings, so a line
     // that claims schema 3 and carries some does not bring them in.
-    let a = tempfile::tempdir().unwrap();
-    let store = Store::open(a.path()).unwrap();
-    store.append_batch(&common::lifelong_log(21, 1, 3)).unwrap();
     let engine = engram_events::EngineSettings::schema_v3(engram_events::InfillKind::Eqi);
-    let old: String = export_to_string(&store)
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-            if v["type"] == "run_started" {
-                v["schema"] = 3.into();
-                v["payload"]["engine"] = serde_json::to_value(&engine).unwrap();
-            }
-            v.to_string() + "\n"
-        })
-        .collect();
-    let b = tempfile::tempdir().unwrap();
-    let copy = Store::open(b.path()).unwrap();
-    jsonl::import(&copy, old.as_bytes()).unwrap();
-    let engines: Vec<_> = copy
-        .read_from(0)
-        .map(Result::unwrap)
-        .filter_map(|r| match r.event {
-            engram_events::Event::RunStarted(s) => Some(s.engine),
-            _ => None,
-        })
-        .collect();
-    assert!(!engines.is_empty());
-    assert!(engines.iter().all(Option::is_none), "{engines:?}");
+    let starts = run_starts_imported_after(|v| {
+        v["schema"] = 3.into();
+        v["payload"]["engine"] = serde_json::to_value(&engine).unwrap();
+    });
+    assert!(starts.iter().all(|s| s.engine.is_none()), "{starts:?}");
 }
