@@ -164,7 +164,7 @@ OPTIONAL_FUNCTIONS = {"hartmann6edge", "styblinski4edge"}
 # evaluation 15 grasps on a fresh heap (`engram sim evaluator`); the recommendation is
 # then scored on the same TEST_HEAPS fresh heaps × 15 grasps for every method. The value
 # minimised is −(success rate); the regret is 1 − the recommendation's test success rate.
-CELL_PARTS = ["peg", "hex-nut"]
+CELL_PARTS = ["peg", "hex-nut", "l-bracket"]
 TEST_HEAPS = 8
 for _part in CELL_PARTS:
     FUNCTIONS[f"cell:{_part}"] = (9, None, -1.0, None, True)
@@ -649,7 +649,8 @@ def paired_table(rows, noise, base, methods, functions):
             p = wilcoxon(d).pvalue if any(d) else 1.0
             cells.append(f"{statistics.median(d):+.2f} ({p:.2g})")
             means.append(statistics.mean(d))
-        out.append(f"| {m} | " + " | ".join(cells) + f" | {statistics.mean(means):+.2f} |" if means else "")
+        if means:  # a variant not run at this noise gets no row
+            out.append(f"| {m} | " + " | ".join(cells) + f" | {statistics.mean(means):+.2f} |")
     return "\n".join(out)
 
 
@@ -694,7 +695,7 @@ def main():
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--functions", default=",".join(f for f in FUNCTIONS
                                                     if not f.startswith("cell:") and f not in OPTIONAL_FUNCTIONS),
-                    help="comma-separated; the simulated cell is cell:peg, cell:hex-nut; hartmann6edge and "
+                    help="comma-separated; the simulated cell is cell:peg, cell:hex-nut, cell:l-bracket; hartmann6edge and "
                          "styblinski4edge (optima on a bound, slope 0 and not) are two more (none in the default)")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--table", action="store_true", help="only print the tables of stored results")

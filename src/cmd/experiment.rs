@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::ValueEnum;
-use engram_events::{Budget, InfillKind};
+use engram_events::{Budget, Event, InfillKind, Record};
 use engram_rng::Rng;
 use engram_sim::eval::{evaluate, SimConfig};
 use engram_sim::pipeline::GraspParams;
@@ -20,7 +20,7 @@ use engram_store::Store;
 use engram_life::{Arm, LifeConfig, RunPlan, SourceChoice, Step};
 use engram_similarity::compare::Method;
 
-use super::life::{self, Setup};
+use super::life::{self, InfillArg, Setup};
 use crate::model;
 use crate::table::{num, Table};
 
@@ -49,6 +49,11 @@ pub struct Args {
     /// more arms continues the same log: a run's seeds do not depend on what ran before.
     #[arg(long, value_name = "NAMES", value_delimiter = ',')]
     arms: Vec<String>,
+    /// The engine every arm learns with (`eqi`: the paper's, with which the stored
+    /// results were measured; `cb`: `engram optimize`'s default). One log holds one
+    /// engine per arm: continuing an arm with another is refused.
+    #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
+    infill: InfillArg,
 }
 
 /// The experiments of the paper (and one beyond it).
@@ -272,6 +277,95 @@ pub fn select(steps: Vec<Step>, arms: &[String]) -> anyhow::Result<Vec<Step>> {
         .collect())
 }
 
+/// The steps of `steps` learned with `infill` where the plan has the paper's EQI (the
+/// ablation's EI arm keeps EI, so the ablation takes EQI only: it compares the two).
+pub fn with_engine(mut steps: Vec<Step>, infill: InfillKind) -> anyhow::Result<Vec<Step>> {
+    if infill == InfillKind::Eqi {
+        return Ok(steps);
+    }
+    anyhow::ensure!(
+        steps.iter().all(|s| s.arm.infill == InfillKind::Eqi),
+        "--infill: this experiment compares criteria (its arms set their own); run it with --infill eqi"
+    );
+    for s in &mut steps {
+        s.arm.infill = infill;
+    }
+    Ok(steps)
+}
+
+/// A run of an experiment arm as its `RunStarted` records it.
+#[derive(Debug, Clone, PartialEq)]
+struct ArmRun {
+    run: u64,
+    part: String,
+    arm: String,
+    /// The criterion it learned with.
+    infill: InfillKind,
+}
+
+/// The first run in `recorded` whose arm is one of `steps` but learned with another
+/// criterion than the step's, with the step's: an arm's runs are compared as one, so
+/// they must share one engine.
+fn foreign_engine<'a>(steps: &[Step], recorded: &'a [ArmRun]) -> Option<(&'a ArmRun, InfillKind)> {
+    recorded.iter().find_map(|r| {
+        steps
+            .iter()
+            .find(|s| s.arm.name == r.arm && s.part == r.part && s.arm.infill != r.infill)
+            .map(|s| (r, s.arm.infill))
+    })
+}
+
+/// Refuses to continue an arm of `steps` whose runs in `store` learned with another
+/// criterion than the step asks (a log of `--infill eqi` continued with `--infill cb`).
+fn check_engines(store: &Store, steps: &[Step]) -> anyhow::Result<()> {
+    let started: Vec<u64> = store.with_memories(|m| {
+        m.episodic()
+            .runs()
+            .values()
+            .filter(|r| !r.arm.is_empty())
+            .filter_map(|r| r.started_seq)
+            .collect()
+    })?;
+    let mut recorded = Vec::with_capacity(started.len());
+    for seq in started {
+        if let Some(Record {
+            event: Event::RunStarted(s),
+            ..
+        }) = store.get(seq)?
+        {
+            recorded.push(ArmRun {
+                run: s.run,
+                part: s.object,
+                arm: s.arm,
+                infill: s.infill,
+            });
+        }
+    }
+    if let Some((r, asked)) = foreign_engine(steps, &recorded) {
+        anyhow::bail!(
+            "run {} of arm {:?} on {} learned with {}; this call asks {}: pass the same \
+             --infill to continue this log, or start another with --data",
+            r.run,
+            r.arm,
+            r.part,
+            infill_name(r.infill),
+            infill_name(asked)
+        );
+    }
+    Ok(())
+}
+
+/// The `--infill` spelling of a criterion.
+fn infill_name(infill: InfillKind) -> &'static str {
+    match infill {
+        InfillKind::Eqi => "eqi",
+        InfillKind::EqiPaperCompat => "eqi (paper-compat)",
+        InfillKind::Ei => "ei",
+        InfillKind::ConfidenceBound => "cb",
+        InfillKind::NoisyEi => "nei",
+    }
+}
+
 /// `engram experiment`: runs (or resumes) an experiment on the log in `data`, comparing
 /// parts with PointNet and the model found for `data`.
 pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
@@ -285,6 +379,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         out,
         jobs,
         arms,
+        infill,
     } = args;
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     anyhow::ensure!((1..=64).contains(&jobs), "--jobs must be 1 to 64");
@@ -305,11 +400,18 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         let out = out.unwrap_or_else(|| data.join("report"));
         return expert(&store, if quick { 3 } else { 12 }, attempts, &out);
     }
+    let infill = InfillKind::from(infill);
+    let steps = with_engine(select(plan(which, runs), &arms)?, infill)?;
+    check_engines(&store, &steps)?;
     let setup = Setup {
         config: LifeConfig {
-            steps: select(plan(which, runs), &arms)?,
+            steps,
             by_arm: true,
-            plan: RunPlan::paper(engram_life::grasp_space(), budget, seed),
+            plan: RunPlan {
+                // The kernel `engram optimize` gives the same criterion.
+                kernel: engram_bo::engine_kernel(infill),
+                ..RunPlan::paper(engram_life::grasp_space(), budget, seed)
+            },
             attempts: attempts as u32,
         },
         comparer,
@@ -480,5 +582,52 @@ mod tests {
         assert_eq!(counts, [0, 1, 3, 5]);
         assert_eq!(ablation[5].arm.infill, InfillKind::Ei);
         assert!(GraspParams::from_physical(&EXPERT).is_ok());
+    }
+
+    #[test]
+    fn another_engine_changes_every_arm_but_not_its_name_and_not_the_ablation() {
+        let eqi = plan(Which::Paired, 12);
+        let cb = with_engine(plan(Which::Paired, 12), InfillKind::ConfidenceBound).unwrap();
+        assert_eq!(eqi.len(), cb.len());
+        for (a, b) in eqi.iter().zip(&cb) {
+            assert_eq!(
+                (&a.part, &a.arm.name, a.runs),
+                (&b.part, &b.arm.name, b.runs)
+            );
+            assert_eq!(a.arm.infill, InfillKind::Eqi);
+            assert_eq!(b.arm.infill, InfillKind::ConfidenceBound);
+        }
+        let err = with_engine(plan(Which::Ablation, 2), InfillKind::ConfidenceBound).unwrap_err();
+        assert!(err.to_string().contains("--infill eqi"), "{err}");
+        assert_eq!(
+            with_engine(plan(Which::Ablation, 2), InfillKind::Eqi)
+                .unwrap()
+                .len(),
+            6
+        );
+    }
+
+    #[test]
+    fn an_arm_learned_with_another_engine_is_found_and_other_arms_and_parts_are_not() {
+        let steps = with_engine(plan(Which::Paired, 3), InfillKind::ConfidenceBound).unwrap();
+        let run = |run: u64, part: &str, arm: &str, infill| ArmRun {
+            run,
+            part: part.into(),
+            arm: arm.into(),
+            infill,
+        };
+        let cb = InfillKind::ConfidenceBound;
+        let fine = [
+            run(0, "peg", "cold", cb),
+            run(1, "hex-nut", "transfer-3", cb),
+            // Not an arm of this plan on that part, whatever its engine.
+            run(2, "washer", "cold", InfillKind::Eqi),
+            run(3, "peg", "another-arm", InfillKind::Eqi),
+        ];
+        assert!(foreign_engine(&steps, &fine).is_none());
+        let mut mixed = fine.to_vec();
+        mixed.push(run(4, "peg", "prior-3", InfillKind::Eqi));
+        let (found, asked) = foreign_engine(&steps, &mixed).unwrap();
+        assert_eq!((found.run, asked), (4, cb));
     }
 }
