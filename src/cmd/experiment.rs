@@ -20,7 +20,7 @@ use engram_store::Store;
 use engram_life::{Arm, LifeConfig, RunPlan, SourceChoice, Step};
 use engram_similarity::compare::Method;
 
-use super::life::{self, InfillArg, Setup};
+use super::life::{self, Setup};
 use crate::model;
 use crate::table::{num, Table};
 
@@ -51,9 +51,29 @@ pub struct Args {
     arms: Vec<String>,
     /// The engine every arm learns with (`eqi`: the paper's, with which the stored
     /// results were measured; `cb`: `engram optimize`'s default). One log holds one
-    /// engine per arm: continuing an arm with another is refused.
-    #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
-    infill: InfillArg,
+    /// engine per arm: continuing an arm with another is refused. Not for `expert`
+    /// (which scores what memory holds) or the ablation (which compares criteria).
+    #[arg(long, value_enum, default_value_t = EngineArg::Eqi)]
+    infill: EngineArg,
+}
+
+/// The engines an experiment's arms learn with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EngineArg {
+    /// The paper's: expected quantile improvement (β = 0.7), Matérn 3/2.
+    Eqi,
+    /// `engram optimize`'s default: a confidence bound, the kernel selected, told the
+    /// grasps' counts, the recommendation searched over the whole box.
+    Cb,
+}
+
+impl From<EngineArg> for InfillKind {
+    fn from(e: EngineArg) -> Self {
+        match e {
+            EngineArg::Eqi => InfillKind::Eqi,
+            EngineArg::Cb => InfillKind::ConfidenceBound,
+        }
+    }
 }
 
 /// The experiments of the paper (and one beyond it).
@@ -277,8 +297,9 @@ pub fn select(steps: Vec<Step>, arms: &[String]) -> anyhow::Result<Vec<Step>> {
         .collect())
 }
 
-/// The steps of `steps` learned with `infill` where the plan has the paper's EQI (the
-/// ablation's EI arm keeps EI, so the ablation takes EQI only: it compares the two).
+/// `steps`, every one learned with `infill` instead of the plan's EQI. A plan that sets
+/// another criterion itself (the ablation's EI arm, when selected) is refused unless
+/// `infill` is EQI: it compares the two.
 pub fn with_engine(mut steps: Vec<Step>, infill: InfillKind) -> anyhow::Result<Vec<Step>> {
     if infill == InfillKind::Eqi {
         return Ok(steps);
@@ -342,27 +363,29 @@ fn check_engines(store: &Store, steps: &[Step]) -> anyhow::Result<()> {
         }
     }
     if let Some((r, asked)) = foreign_engine(steps, &recorded) {
+        let how = match infill_flag(r.infill) {
+            Some(flag) => format!("pass --infill {flag} to continue this log"),
+            None => "no --infill continues it".to_string(),
+        };
         anyhow::bail!(
-            "run {} of arm {:?} on {} learned with {}; this call asks {}: pass the same \
-             --infill to continue this log, or start another with --data",
+            "run {} of arm {:?} on {} learned with {:?}; this call asks {:?}: {how}, or \
+             start another log with --data",
             r.run,
             r.arm,
             r.part,
-            infill_name(r.infill),
-            infill_name(asked)
+            r.infill,
+            asked,
         );
     }
     Ok(())
 }
 
-/// The `--infill` spelling of a criterion.
-fn infill_name(infill: InfillKind) -> &'static str {
+/// The `--infill` value that learns with `infill`, if one does.
+fn infill_flag(infill: InfillKind) -> Option<&'static str> {
     match infill {
-        InfillKind::Eqi => "eqi",
-        InfillKind::EqiPaperCompat => "eqi (paper-compat)",
-        InfillKind::Ei => "ei",
-        InfillKind::ConfidenceBound => "cb",
-        InfillKind::NoisyEi => "nei",
+        InfillKind::Eqi => Some("eqi"),
+        InfillKind::ConfidenceBound => Some("cb"),
+        _ => None,
     }
 }
 
@@ -397,6 +420,11 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         (Budget::PAPER, 15)
     };
     if which == Which::Expert {
+        anyhow::ensure!(
+            infill == EngineArg::Eqi,
+            "--infill: the expert experiment learns nothing (it scores the best sets memory \
+             holds, whatever engine found them)"
+        );
         let out = out.unwrap_or_else(|| data.join("report"));
         return expert(&store, if quick { 3 } else { 12 }, attempts, &out);
     }
