@@ -18,6 +18,35 @@ const SMALL: [&str; 8] = [
     "--json",
 ];
 
+/// The `RunStarted` payload of `part`'s first run in the log of `data`.
+fn started_of(data: &Path, part: &str) -> serde_json::Value {
+    ok(data, &["replay", "--json"])
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|e| e["type"] == "run_started" && e["payload"]["object"] == part)
+        .map(|e| e["payload"].clone())
+        .unwrap()
+}
+
+#[test]
+fn the_paper_s_transfer_puts_the_sets_last_in_the_design_on_the_paper_s_engine() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = SMALL.to_vec();
+    args.extend(["--transfer", "nearest", "--infill", "eqi"]);
+    ok(dir.path(), &args);
+    let xl = started_of(dir.path(), "peg-xl");
+    assert_eq!(xl["transferred"][0]["from_object"], "peg");
+    assert_eq!(xl["transferred_first"], false);
+    assert!(xl["prior"].is_null());
+    assert_eq!(xl["infill"], "eqi");
+    let trials = &episodic(dir.path())[2]["trials"];
+    assert_eq!(trials[3]["phase"], "transfer");
+    assert_eq!(
+        trials[3]["unit_params"],
+        xl["transferred"][0]["unit_params"]
+    );
+}
+
 fn episodic(data: &Path) -> Vec<serde_json::Value> {
     let v: serde_json::Value =
         serde_json::from_str(&ok(data, &["memory", "episodic", "--json"])).unwrap();
@@ -41,23 +70,18 @@ fn a_life_transfers_from_the_most_similar_part_and_a_restart_repeats_nothing() {
         runs[2]["transfer_from"], "peg",
         "peg-xl inherits from its near twin"
     );
-    // The transferred sets are in peg-xl's initial design, recorded as such.
-    let log = ok(dir.path(), &["replay", "--json"]);
-    let started: Vec<serde_json::Value> = log
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .filter(|e| e["type"] == "run_started")
-        .collect();
-    let xl = started
-        .iter()
-        .find(|e| e["payload"]["object"] == "peg-xl")
-        .unwrap();
-    assert_eq!(xl["payload"]["transferred"][0]["from_object"], "peg");
+    // By default Engram's transfer: the sets tried first, the source's trials the
+    // model's prior mean, on Engram's engine — all recorded in peg-xl's RunStarted.
+    let xl = started_of(dir.path(), "peg-xl");
+    assert_eq!(xl["transferred"][0]["from_object"], "peg");
+    assert_eq!(xl["transferred_first"], true);
+    assert_eq!(xl["prior"]["from_object"], "peg");
+    assert_eq!(xl["infill"], "confidence_bound");
     let trials = &episodic(dir.path())[2]["trials"];
-    assert_eq!(trials[3]["phase"], "transfer");
+    assert_eq!(trials[0]["phase"], "transfer");
     assert_eq!(
-        trials[3]["unit_params"],
-        xl["payload"]["transferred"][0]["unit_params"]
+        trials[0]["unit_params"],
+        xl["transferred"][0]["unit_params"]
     );
     // Starting the same life again finds everything done.
     let again: serde_json::Value =

@@ -32,8 +32,9 @@ pub struct Args {
     /// Runs per part.
     #[arg(long, default_value_t = 1)]
     runs: u32,
-    /// Transfer from the most similar known part, or not.
-    #[arg(long, value_enum, default_value_t = TransferArg::Nearest)]
+    /// How a new part learns from the most similar known part (default: Engram's,
+    /// `prior`, the best measured: README "Results").
+    #[arg(long, value_enum, default_value_t = TransferArg::Prior)]
     transfer: TransferArg,
     /// Parameter sets transferred.
     #[arg(long, default_value_t = 3)]
@@ -52,9 +53,9 @@ pub struct Args {
     seed: u64,
     #[command(flatten)]
     compare: CompareArgs,
-    /// Infill criterion of every run (default: the paper's EQI, with which the transfer
-    /// results in the README were measured; `cb` is `engram optimize`'s default engine).
-    #[arg(long, value_enum, default_value_t = InfillArg::Eqi)]
+    /// Engine of every run (default: `cb`, `engram optimize`'s; `eqi` is the paper's, with
+    /// which the first transfer experiment in the README was measured).
+    #[arg(long, value_enum, default_value_t = InfillArg::Cb)]
     infill: InfillArg,
     /// Where trials are evaluated: an evaluator in this process, or one started
     /// elsewhere with `engram actor evaluator` (found through the bus).
@@ -81,7 +82,7 @@ pub struct Args {
 /// Whether a new part starts from a similar part's parameters.
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum TransferArg {
-    /// Transfer from the most similar known part.
+    /// The paper's: the most similar part's best sets as the last of the initial design.
     Nearest,
     /// Cold start.
     Off,
