@@ -77,6 +77,14 @@ fn a_life_transfers_from_the_most_similar_part_and_a_restart_repeats_nothing() {
     assert_eq!(xl["transferred_first"], true);
     assert_eq!(xl["prior"]["from_object"], "peg");
     assert_eq!(xl["infill"], "confidence_bound");
+    assert_eq!(xl["kernel"], "selected");
+    // The near twin counts almost fully against the farthest known part (hex-nut); the
+    // second part, with one candidate, has nothing to compare with and counts fully.
+    let w = xl["prior"]["similarity_weight"].as_f64().unwrap();
+    assert!(w > 0.5 && w < 1.0, "peg-xl's weight {w}");
+    let nut = started_of(dir.path(), "hex-nut");
+    assert_eq!(nut["prior"]["from_object"], "peg");
+    assert_eq!(nut["prior"]["similarity_weight"].as_f64(), Some(1.0));
     let trials = &episodic(dir.path())[2]["trials"];
     assert_eq!(trials[0]["phase"], "transfer");
     assert_eq!(

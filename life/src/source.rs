@@ -86,6 +86,16 @@ pub fn similarity_weight(distance: f32, farthest: f32) -> f64 {
     }
 }
 
+/// The distance of the least similar candidate `farthest` for [`similarity_weight`], or NaN
+/// (nothing to compare with: weight 1) when it is the `source` itself — the only
+/// candidate, as for a life's second part.
+fn farthest_other(source: &str, farthest: Option<(String, f32)>) -> f32 {
+    match farthest {
+        Some((object, distance)) if object != source => distance,
+        _ => f32::NAN,
+    }
+}
+
 /// Every scored trial of the runs behind `entries` (own runs and other cells'), as
 /// points of the source's space, at most [`PRIOR_POINTS_MAX`], best run first.
 pub fn source_trials(
@@ -190,7 +200,7 @@ pub async fn transfer_source(
         })
         .collect();
     let prior = if arm.prior {
-        let farthest = found(ask(Rank::Farthest).await)?.map_or(f32::NAN, |(_, d)| d);
+        let farthest = farthest_other(&object, found(ask(Rank::Farthest).await)?);
         let trials = actors.read(move |s| source_trials(s, &entries)).await?;
         Some(TransferPrior {
             from_object: object.clone(),
@@ -211,6 +221,17 @@ pub async fn transfer_source(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lone_candidate_counts_fully_and_the_farthest_other_part_sets_the_scale() {
+        // The only candidate is both the nearest and the farthest: nothing to compare.
+        let alone = farthest_other("peg", Some(("peg".into(), 54.7)));
+        assert_eq!(similarity_weight(54.7, alone), 1.0);
+        assert_eq!(similarity_weight(54.7, farthest_other("peg", None)), 1.0);
+        let other = farthest_other("peg-xl", Some(("hex-nut".into(), 50.0)));
+        assert_eq!(other, 50.0);
+        assert!((similarity_weight(2.5, other) - 0.95).abs() < 1e-6);
+    }
 
     /// A procedural memory of finished runs (part, arm, final score) on `space`.
     fn memory(runs: &[(&str, &str, f64)], space: &engram_events::ParamSpace) -> ProceduralMemory {

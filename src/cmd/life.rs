@@ -33,7 +33,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     runs: u32,
     /// How a new part learns from the most similar known part (default: Engram's,
-    /// `prior`, the best measured: README "Results").
+    /// `prior`, ahead of the paper's `nearest` in the paired experiment: README
+    /// "Results").
     #[arg(long, value_enum, default_value_t = TransferArg::Prior)]
     transfer: TransferArg,
     /// Parameter sets transferred.
@@ -54,7 +55,7 @@ pub struct Args {
     #[command(flatten)]
     compare: CompareArgs,
     /// Engine of every run (default: `cb`, `engram optimize`'s; `eqi` is the paper's, with
-    /// which the first transfer experiment in the README was measured).
+    /// which the paper-engine transfer experiment in the README was measured).
     #[arg(long, value_enum, default_value_t = InfillArg::Cb)]
     infill: InfillArg,
     /// Where trials are evaluated: an evaluator in this process, or one started
