@@ -39,6 +39,7 @@ fn the_paper_s_transfer_puts_the_sets_last_in_the_design_on_the_paper_s_engine()
     assert_eq!(xl["transferred_first"], false);
     assert!(xl["prior"].is_null());
     assert_eq!(xl["infill"], "eqi");
+    assert_eq!(xl["kernel"], "matern32");
     let trials = &episodic(dir.path())[2]["trials"];
     assert_eq!(trials[3]["phase"], "transfer");
     assert_eq!(

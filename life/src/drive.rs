@@ -1,9 +1,9 @@
 //! The one function that drives a run, and reading an open run back from the log.
 
 use actix::Addr;
-use engram_events::{Event, RunId, RunStarted, SpaceDigest, TrialEvaluated};
+use engram_events::{RunId, RunStarted, SpaceDigest, TrialEvaluated};
 use engram_optimizer_actor::{Drive, OptimizerActor, Progress, RunReport};
-use engram_store::{Record, Store};
+use engram_store::Store;
 
 use crate::error::LifeError;
 
@@ -44,14 +44,7 @@ pub fn load_run(
     if entry.finished_seq.is_some() {
         return Err(LifeError::AlreadyFinished(run));
     }
-    let seq = entry.started_seq.ok_or(LifeError::NoStart(run))?;
-    let Some(Record {
-        event: Event::RunStarted(started),
-        ..
-    }) = store.get(seq)?
-    else {
-        return Err(LifeError::NoStart(run));
-    };
+    let started = store.run_started(run)?.ok_or(LifeError::NoStart(run))?;
     if let Some(expected) = space {
         let got = started.space.digest();
         if got != expected {

@@ -1,8 +1,7 @@
 //! The plan of a life: its steps, and the configuration of every run it starts.
 
 use engram_events::{
-    Budget, Direction, InfillKind, KernelKind, ParamSpace, RunId, RunStarted, TransferPrior,
-    TransferredPoint,
+    Budget, Direction, InfillKind, ParamSpace, RunId, RunStarted, TransferPrior, TransferredPoint,
 };
 use engram_rng::Rng;
 
@@ -85,8 +84,6 @@ pub struct RunPlan {
     pub budget: Budget,
     /// EQI quantile level β.
     pub beta: f64,
-    /// Surrogate kernel.
-    pub kernel: KernelKind,
     /// Trials out at once.
     pub parallel: u32,
     /// Seed of the whole life.
@@ -94,13 +91,13 @@ pub struct RunPlan {
 }
 
 impl RunPlan {
-    /// The paper's settings on `space`: β = 0.7, Matérn 3/2, one trial at a time.
+    /// The paper's settings on `space`: β = 0.7, one trial at a time (each arm's criterion
+    /// brings its kernel: Matérn 3/2 for the paper's EQI).
     pub fn paper(space: ParamSpace, budget: Budget, seed: u64) -> RunPlan {
         RunPlan {
             space,
             budget,
             beta: 0.7,
-            kernel: KernelKind::Matern32,
             parallel: 1,
             seed,
         }
@@ -135,7 +132,8 @@ impl RunPlan {
             seed,
             beta: self.beta,
             infill: arm.infill,
-            kernel: self.kernel,
+            // The kernel `engram optimize` gives the same criterion, as the engine.
+            kernel: engram_bo::engine_kernel(arm.infill),
             direction: Direction::Maximize,
             parallel: self.parallel,
             arm: arm.name.clone(),

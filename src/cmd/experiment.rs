@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::ValueEnum;
-use engram_events::{Budget, Event, InfillKind, Record};
+use engram_events::{Budget, InfillKind};
 use engram_rng::Rng;
 use engram_sim::eval::{evaluate, SimConfig};
 use engram_sim::pipeline::GraspParams;
@@ -339,21 +339,17 @@ fn foreign_engine<'a>(steps: &[Step], recorded: &'a [ArmRun]) -> Option<(&'a Arm
 /// Refuses to continue an arm of `steps` whose runs in `store` learned with another
 /// criterion than the step asks (a log of `--infill eqi` continued with `--infill cb`).
 fn check_engines(store: &Store, steps: &[Step]) -> anyhow::Result<()> {
-    let started: Vec<u64> = store.with_memories(|m| {
+    let labelled: Vec<u64> = store.with_memories(|m| {
         m.episodic()
             .runs()
-            .values()
-            .filter(|r| !r.arm.is_empty())
-            .filter_map(|r| r.started_seq)
+            .iter()
+            .filter(|(_, r)| !r.arm.is_empty())
+            .map(|(id, _)| *id)
             .collect()
     })?;
-    let mut recorded = Vec::with_capacity(started.len());
-    for seq in started {
-        if let Some(Record {
-            event: Event::RunStarted(s),
-            ..
-        }) = store.get(seq)?
-        {
+    let mut recorded = Vec::with_capacity(labelled.len());
+    for run in labelled {
+        if let Some(s) = store.run_started(run)? {
             recorded.push(ArmRun {
                 run: s.run,
                 part: s.object,
@@ -435,11 +431,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         config: LifeConfig {
             steps,
             by_arm: true,
-            plan: RunPlan {
-                // The kernel `engram optimize` gives the same criterion.
-                kernel: engram_bo::engine_kernel(infill),
-                ..RunPlan::paper(engram_life::grasp_space(), budget, seed)
-            },
+            plan: RunPlan::paper(engram_life::grasp_space(), budget, seed),
             attempts: attempts as u32,
         },
         comparer,

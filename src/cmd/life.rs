@@ -188,7 +188,6 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         "--trial-timeout must be more than 0 and at most {}",
         humantime::format_duration(max)
     );
-    let arm_infill: InfillKind = args.infill.into();
     let arm = Arm {
         name: String::new(),
         source: engram_life::SourceChoice::Nearest,
@@ -196,7 +195,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
             TransferArg::Nearest | TransferArg::Prior => args.transfer_count,
             TransferArg::Off => 0,
         },
-        infill: arm_infill,
+        infill: args.infill.into(),
         prior: matches!(args.transfer, TransferArg::Prior),
         transferred_first: matches!(args.transfer, TransferArg::Prior),
         from_arm: None,
@@ -236,11 +235,7 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
         config: LifeConfig {
             steps,
             by_arm: false,
-            plan: RunPlan {
-                // The kernel `engram optimize` gives the same criterion.
-                kernel: engram_bo::engine_kernel(arm_infill),
-                ..RunPlan::paper(engram_life::grasp_space(), budget, args.seed)
-            },
+            plan: RunPlan::paper(engram_life::grasp_space(), budget, args.seed),
             attempts: args.attempts.unwrap_or(defaults.attempts) as u32,
         },
         comparer: args.compare.comparer(data)?,

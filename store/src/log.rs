@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use engram_events::{envelope, Event, Origin, Record, RunId, TrialEvaluated};
+use engram_events::{envelope, Event, Origin, Record, RunId, RunStarted, TrialEvaluated};
 
 use crate::acked::Acked;
 use crate::error::StoreError;
@@ -524,6 +524,22 @@ impl Store {
     /// A copy of the memories as they are now (for comparisons and tests).
     pub fn memories(&self) -> Result<Memories, StoreError> {
         self.with_memories(Memories::clone)
+    }
+
+    /// The `RunStarted` of this cell's run `run`, resolved from the episodic index; `None`
+    /// for a run the log has not seen start.
+    pub fn run_started(&self, run: RunId) -> Result<Option<RunStarted>, StoreError> {
+        let seq = self.with_memories(|m| m.episodic().run(run).and_then(|r| r.started_seq))?;
+        Ok(match seq {
+            Some(seq) => match self.get(seq)? {
+                Some(Record {
+                    event: Event::RunStarted(started),
+                    ..
+                }) => Some(started),
+                _ => None,
+            },
+            None => None,
+        })
     }
 
     /// The trials of `run`, in log order, resolved from the episodic index.
