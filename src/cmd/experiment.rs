@@ -317,6 +317,8 @@ pub fn with_engine(mut steps: Vec<Step>, infill: InfillKind) -> anyhow::Result<V
 /// A run of an experiment arm as its `RunStarted` records it.
 #[derive(Debug, Clone, PartialEq)]
 struct ArmRun {
+    /// The fleet cell that made it (`None`: this one).
+    cell: Option<String>,
     run: u64,
     part: String,
     arm: String,
@@ -325,9 +327,13 @@ struct ArmRun {
 }
 
 /// The first run in `recorded` whose arm is one of `steps` but learned with another
-/// criterion than the step's, with the step's: an arm's runs are compared as one, so
-/// they must share one engine.
-fn foreign_engine<'a>(steps: &[Step], recorded: &'a [ArmRun]) -> Option<(&'a ArmRun, InfillKind)> {
+/// criterion than the step's, with the step's: an arm's runs are compared as one, and a
+/// transfer arm draws its sets from the source arm's runs of every cell, so they must
+/// share one engine.
+fn mismatched_engine<'a>(
+    steps: &[Step],
+    recorded: &'a [ArmRun],
+) -> Option<(&'a ArmRun, InfillKind)> {
     recorded.iter().find_map(|r| {
         steps
             .iter()
@@ -337,20 +343,28 @@ fn foreign_engine<'a>(steps: &[Step], recorded: &'a [ArmRun]) -> Option<(&'a Arm
 }
 
 /// Refuses to continue an arm of `steps` whose runs in `store` learned with another
-/// criterion than the step asks (a log of `--infill eqi` continued with `--infill cb`).
+/// criterion than the step asks (a log of `--infill eqi` continued with `--infill cb`),
+/// this cell's runs and those replicated from the fleet's other cells alike.
 fn check_engines(store: &Store, steps: &[Step]) -> anyhow::Result<()> {
-    let labelled: Vec<u64> = store.with_memories(|m| {
-        m.episodic()
+    let labelled: Vec<(Option<String>, u64)> = store.with_memories(|m| {
+        let episodic = m.episodic();
+        let own = episodic
             .runs()
             .iter()
             .filter(|(_, r)| !r.arm.is_empty())
-            .map(|(id, _)| *id)
-            .collect()
+            .filter_map(|(_, r)| r.started_seq.map(|seq| (None, seq)));
+        let replicated = episodic
+            .foreign_runs()
+            .iter()
+            .filter(|(_, r)| !r.arm.is_empty())
+            .filter_map(|((cell, _), r)| r.started_seq.map(|seq| (Some(cell.clone()), seq)));
+        own.chain(replicated).collect()
     })?;
     let mut recorded = Vec::with_capacity(labelled.len());
-    for run in labelled {
-        if let Some(s) = store.run_started(run)? {
+    for (cell, seq) in labelled {
+        if let Some(s) = store.run_started_at(seq)? {
             recorded.push(ArmRun {
+                cell,
                 run: s.run,
                 part: s.object,
                 arm: s.arm,
@@ -358,14 +372,18 @@ fn check_engines(store: &Store, steps: &[Step]) -> anyhow::Result<()> {
             });
         }
     }
-    if let Some((r, asked)) = foreign_engine(steps, &recorded) {
+    if let Some((r, asked)) = mismatched_engine(steps, &recorded) {
         let how = match infill_flag(r.infill) {
             Some(flag) => format!("pass --infill {flag} to continue this log"),
             None => "no --infill continues it".to_string(),
         };
+        let whose = match &r.cell {
+            None => String::new(),
+            Some(cell) => format!(" (replicated from cell {cell:?})"),
+        };
         anyhow::bail!(
-            "run {} of arm {:?} on {} learned with {:?}; this call asks {:?}: {how}, or \
-             start another log with --data",
+            "run {}{whose} of arm {:?} on {} learned with {:?}; this call asks {:?}: {how}, \
+             or start another log with --data",
             r.run,
             r.arm,
             r.part,
@@ -631,6 +649,7 @@ mod tests {
     fn an_arm_learned_with_another_engine_is_found_and_other_arms_and_parts_are_not() {
         let steps = with_engine(plan(Which::Paired, 3), InfillKind::ConfidenceBound).unwrap();
         let run = |run: u64, part: &str, arm: &str, infill| ArmRun {
+            cell: None,
             run,
             part: part.into(),
             arm: arm.into(),
@@ -644,10 +663,59 @@ mod tests {
             run(2, "washer", "cold", InfillKind::Eqi),
             run(3, "peg", "another-arm", InfillKind::Eqi),
         ];
-        assert!(foreign_engine(&steps, &fine).is_none());
+        assert!(mismatched_engine(&steps, &fine).is_none());
         let mut mixed = fine.to_vec();
         mixed.push(run(4, "peg", "prior-3", InfillKind::Eqi));
-        let (found, asked) = foreign_engine(&steps, &mixed).unwrap();
+        let (found, asked) = mismatched_engine(&steps, &mixed).unwrap();
         assert_eq!((found.run, asked), (4, cb));
+    }
+
+    #[test]
+    fn a_log_whose_arm_learned_with_another_engine_here_or_in_the_fleet_is_refused() {
+        use engram_events::{Event, Origin};
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let eqi = plan(Which::Paired, 1);
+        let cb = with_engine(plan(Which::Paired, 1), InfillKind::ConfidenceBound).unwrap();
+        let cold = |infill| Arm {
+            name: "cold".into(),
+            infill,
+            ..Arm::plain(0)
+        };
+        let runs = RunPlan::paper(engram_life::grasp_space(), Budget::PAPER, 1);
+        let own = runs.started(
+            0,
+            "peg",
+            0,
+            &cold(InfillKind::ConfidenceBound),
+            vec![],
+            None,
+        );
+        store.append(&Event::RunStarted(own)).unwrap();
+        check_engines(&store, &cb).unwrap();
+        let err = check_engines(&store, &eqi).unwrap_err().to_string();
+        assert!(
+            err.contains("run 0 of arm \"cold\" on peg") && err.contains("--infill cb"),
+            "{err}"
+        );
+        // Another cell's cold runs lend their sets to this cell's transfer arms too.
+        let theirs = runs.started(3, "hex-nut", 0, &cold(InfillKind::Eqi), vec![], None);
+        store
+            .append_replicated(&[engram_store::Replicated {
+                origin: Origin {
+                    cell: "cell-b".into(),
+                    seq: 0,
+                    recorded_at_us: 1,
+                },
+                prev: None,
+                event: Event::RunStarted(theirs),
+            }])
+            .unwrap();
+        let err = check_engines(&store, &cb).unwrap_err().to_string();
+        assert!(
+            err.contains("run 3 (replicated from cell \"cell-b\") of arm \"cold\" on hex-nut")
+                && err.contains("--infill eqi"),
+            "{err}"
+        );
     }
 }

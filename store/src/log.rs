@@ -530,15 +530,21 @@ impl Store {
     /// for a run the log has not seen start.
     pub fn run_started(&self, run: RunId) -> Result<Option<RunStarted>, StoreError> {
         let seq = self.with_memories(|m| m.episodic().run(run).and_then(|r| r.started_seq))?;
-        Ok(match seq {
-            Some(seq) => match self.get(seq)? {
-                Some(Record {
-                    event: Event::RunStarted(started),
-                    ..
-                }) => Some(started),
-                _ => None,
-            },
-            None => None,
+        match seq {
+            Some(seq) => self.run_started_at(seq),
+            None => Ok(None),
+        }
+    }
+
+    /// The `RunStarted` at `seq` (an episodic run's `started_seq`, this cell's or one
+    /// replicated from another); `None` where the record there is something else.
+    pub fn run_started_at(&self, seq: u64) -> Result<Option<RunStarted>, StoreError> {
+        Ok(match self.get(seq)? {
+            Some(Record {
+                event: Event::RunStarted(started),
+                ..
+            }) => Some(started),
+            _ => None,
         })
     }
 
