@@ -13,7 +13,10 @@ same seeds whatever the life's transfer and engine.
 `--arms X:Y` pairs arm X of A with arm Y of B on the same part and seeds. Prints B − A:
 mean difference, bootstrap 95 % interval (4 000 resamples), two-sided paired sign-flip p
 ((hits + 1) / (flips + 1) over 20 000 random flips), per arm and per part, and how many
-runs of either log found no partner.
+runs of either log found no partner. With n units the smallest p a sign-flip test can
+give is about 2 / 2^n, and a percentile bootstrap of few units is too narrow. Records
+replicated from another cell (with an `origin`) are left out: their run ids are that
+cell's.
 """
 import argparse
 import glob
@@ -35,6 +38,8 @@ def final_means(pattern):
         with opener(path, "rt") as f:
             for line in f:
                 record = json.loads(line)
+                if record.get("origin"):
+                    continue  # replicated from another cell of a fleet: its run ids are its own
                 kind, p = record.get("type"), record.get("payload", {})
                 run = (path, p.get("run"))
                 if kind == "run_started":
@@ -106,10 +111,10 @@ def main():
             rng = random.Random(1)
             d = [y - x for q, x, y, _ in rows if q == part]
             if len(d) < 2:
-                print(f"    {part}: {len(d)} pair, {statistics.mean(d):+.1f}")
+                print(f"    {part}: {len(d)} pair of runs, {statistics.mean(d):+.1f}")
                 continue
             m, lo, hi, p = compare(d, rng)
-            print(f"    {part}: {len(d)} pairs, {m:+.1f} [{lo:+.1f}, {hi:+.1f}], p {p:.2g}")
+            print(f"    {part}: {len(d)} pairs of runs, {m:+.1f} [{lo:+.1f}, {hi:+.1f}], p {p:.2g}")
 
 
 if __name__ == "__main__":

@@ -11,11 +11,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::ValueEnum;
-use engram_events::{Budget, InfillKind};
+use engram_events::{Budget, InfillKind, SpaceDigest};
 use engram_rng::Rng;
 use engram_sim::eval::{evaluate, SimConfig};
 use engram_sim::pipeline::GraspParams;
-use engram_store::Store;
+use engram_store::{EpisodicRun, Store};
 
 use engram_life::{Arm, LifeConfig, RunPlan, SourceChoice, Step};
 use engram_similarity::compare::Method;
@@ -326,37 +326,69 @@ struct ArmRun {
     infill: InfillKind,
 }
 
-/// The first run in `recorded` whose arm is one of `steps` but learned with another
-/// criterion than the step's, with the step's: an arm's runs are compared as one, and a
-/// transfer arm draws its sets from the source arm's runs of every cell, so they must
-/// share one engine.
+/// Whether step `s` continues run `r` or may draw sets from it: an arm's runs of a part
+/// are compared as one (this cell's runs are continued by the step of their arm and
+/// part), and a transfer arm draws its sets from its source arm's runs of the other
+/// parts, this cell's and the fleet's (`Arm::from_arm`).
+fn touches(s: &Step, r: &ArmRun) -> bool {
+    let continues = r.cell.is_none() && s.arm.name == r.arm && s.part == r.part;
+    let draws = s.arm.transfer_count > 0
+        && s.arm.source != SourceChoice::Random
+        && s.arm.from_arm.as_deref() == Some(r.arm.as_str())
+        && s.part != r.part;
+    continues || draws
+}
+
+/// The criterion of the first step of `steps` that touches `r` ([`touches`]) but learns
+/// with another criterion than `r` did: both must share one engine.
+fn clash(steps: &[Step], r: &ArmRun) -> Option<InfillKind> {
+    steps
+        .iter()
+        .find(|s| s.arm.infill != r.infill && touches(s, r))
+        .map(|s| s.arm.infill)
+}
+
+/// The first run in `recorded` that clashes with `steps` ([`clash`]), with the criterion
+/// the step asks.
 fn mismatched_engine<'a>(
     steps: &[Step],
     recorded: &'a [ArmRun],
 ) -> Option<(&'a ArmRun, InfillKind)> {
-    recorded.iter().find_map(|r| {
-        steps
-            .iter()
-            .find(|s| s.arm.name == r.arm && s.part == r.part && s.arm.infill != r.infill)
-            .map(|s| (r, s.arm.infill))
-    })
+    recorded
+        .iter()
+        .find_map(|r| clash(steps, r).map(|asked| (r, asked)))
+}
+
+/// The criteria that the runs of `recorded` that `steps` would continue or draw on
+/// learned with, in order: more than one, and no `--infill` continues the log.
+fn engines_met(steps: &[Step], recorded: &[ArmRun]) -> Vec<InfillKind> {
+    let mut met: Vec<InfillKind> = Vec::new();
+    for r in recorded {
+        if steps.iter().any(|s| touches(s, r)) && !met.contains(&r.infill) {
+            met.push(r.infill);
+        }
+    }
+    met
 }
 
 /// Refuses to continue an arm of `steps` whose runs in `store` learned with another
 /// criterion than the step asks (a log of `--infill eqi` continued with `--infill cb`),
-/// this cell's runs and those replicated from the fleet's other cells alike.
-fn check_engines(store: &Store, steps: &[Step]) -> anyhow::Result<()> {
+/// or to let a transfer arm draw on source runs that did, this cell's or replicated
+/// from the fleet's other cells; only runs on the plan's parameter space count, as only
+/// they are continued or lend.
+fn check_engines(store: &Store, steps: &[Step], space: SpaceDigest) -> anyhow::Result<()> {
     let labelled: Vec<(Option<String>, u64)> = store.with_memories(|m| {
         let episodic = m.episodic();
+        let here = |r: &&EpisodicRun| !r.arm.is_empty() && r.space == Some(space);
         let own = episodic
             .runs()
-            .iter()
-            .filter(|(_, r)| !r.arm.is_empty())
-            .filter_map(|(_, r)| r.started_seq.map(|seq| (None, seq)));
+            .values()
+            .filter(here)
+            .filter_map(|r| r.started_seq.map(|seq| (None, seq)));
         let replicated = episodic
             .foreign_runs()
             .iter()
-            .filter(|(_, r)| !r.arm.is_empty())
+            .filter(|(_, r)| here(r))
             .filter_map(|((cell, _), r)| r.started_seq.map(|seq| (Some(cell.clone()), seq)));
         own.chain(replicated).collect()
     })?;
@@ -373,16 +405,21 @@ fn check_engines(store: &Store, steps: &[Step]) -> anyhow::Result<()> {
         }
     }
     if let Some((r, asked)) = mismatched_engine(steps, &recorded) {
+        let met = engines_met(steps, &recorded);
         let how = match infill_flag(r.infill) {
+            _ if met.len() > 1 => format!(
+                "the runs these arms continue or draw on learned with {met:?}, so no --infill \
+                 continues this log"
+            ),
             Some(flag) => format!("pass --infill {flag} to continue this log"),
-            None => "no --infill continues it".to_string(),
+            None => "no --infill continues this log".to_string(),
         };
         let whose = match &r.cell {
             None => String::new(),
             Some(cell) => format!(" (replicated from cell {cell:?})"),
         };
         anyhow::bail!(
-            "run {}{whose} of arm {:?} on {} learned with {:?}; this call asks {:?}: {how}, \
+            "run {}{whose} of arm {:?} on {} learned with {:?}; this call asks {:?}: {how}; \
              or start another log with --data",
             r.run,
             r.arm,
@@ -444,12 +481,13 @@ pub fn run(data: &Path, args: Args) -> anyhow::Result<ExitCode> {
     }
     let infill = InfillKind::from(infill);
     let steps = with_engine(select(plan(which, runs), &arms)?, infill)?;
-    check_engines(&store, &steps)?;
+    let space = engram_life::grasp_space();
+    check_engines(&store, &steps, space.digest())?;
     let setup = Setup {
         config: LifeConfig {
             steps,
             by_arm: true,
-            plan: RunPlan::paper(engram_life::grasp_space(), budget, seed),
+            plan: RunPlan::paper(space, budget, seed),
             attempts: attempts as u32,
         },
         comparer,
@@ -646,28 +684,43 @@ mod tests {
     }
 
     #[test]
-    fn an_arm_learned_with_another_engine_is_found_and_other_arms_and_parts_are_not() {
+    fn an_arm_continued_or_drawn_on_with_another_engine_is_found_and_other_runs_are_not() {
         let steps = with_engine(plan(Which::Paired, 3), InfillKind::ConfidenceBound).unwrap();
-        let run = |run: u64, part: &str, arm: &str, infill| ArmRun {
-            cell: None,
+        let run = |run: u64, cell: Option<&str>, part: &str, arm: &str, infill| ArmRun {
+            cell: cell.map(str::to_string),
             run,
             part: part.into(),
             arm: arm.into(),
             infill,
         };
-        let cb = InfillKind::ConfidenceBound;
+        let (cb, eqi) = (InfillKind::ConfidenceBound, InfillKind::Eqi);
         let fine = [
-            run(0, "peg", "cold", cb),
-            run(1, "hex-nut", "transfer-3", cb),
-            // Not an arm of this plan on that part, whatever its engine.
-            run(2, "washer", "cold", InfillKind::Eqi),
-            run(3, "peg", "another-arm", InfillKind::Eqi),
+            run(0, None, "peg", "cold", cb),
+            run(1, None, "hex-nut", "transfer-3", cb),
+            run(0, Some("b"), "washer", "cold", cb),
+            // Neither continued nor drawn on, whatever its engine: an arm this plan does
+            // not have; another cell's transfer arm (never continued here, lends nothing).
+            run(3, None, "peg", "another-arm", eqi),
+            run(1, Some("b"), "peg", "prior-3", eqi),
         ];
         assert!(mismatched_engine(&steps, &fine).is_none());
-        let mut mixed = fine.to_vec();
-        mixed.push(run(4, "peg", "prior-3", InfillKind::Eqi));
-        let (found, asked) = mismatched_engine(&steps, &mixed).unwrap();
-        assert_eq!((found.run, asked), (4, cb));
+        assert_eq!(engines_met(&steps, &fine), [cb]);
+        let refused = |extra: ArmRun| {
+            let mut mixed = fine.to_vec();
+            mixed.push(extra);
+            mismatched_engine(&steps, &mixed).map(|(r, asked)| (r.clone(), asked))
+        };
+        // Continued: this cell's run of a step's arm and part.
+        let own = run(4, None, "peg", "prior-3", eqi);
+        assert_eq!(refused(own.clone()), Some((own, cb)));
+        // Drawn on: cold runs of any part, here or replicated, lend to the transfer arms.
+        let lender = run(5, None, "washer", "cold", eqi);
+        assert_eq!(refused(lender.clone()), Some((lender, cb)));
+        let replicated = run(2, Some("b"), "hex-nut", "cold", eqi);
+        assert_eq!(refused(replicated.clone()), Some((replicated.clone(), cb)));
+        let mut both = fine.to_vec();
+        both.push(replicated);
+        assert_eq!(engines_met(&steps, &both), [cb, eqi]);
     }
 
     #[test]
@@ -683,6 +736,7 @@ mod tests {
             ..Arm::plain(0)
         };
         let runs = RunPlan::paper(engram_life::grasp_space(), Budget::PAPER, 1);
+        let space = runs.space.digest();
         let own = runs.started(
             0,
             "peg",
@@ -692,8 +746,8 @@ mod tests {
             None,
         );
         store.append(&Event::RunStarted(own)).unwrap();
-        check_engines(&store, &cb).unwrap();
-        let err = check_engines(&store, &eqi).unwrap_err().to_string();
+        check_engines(&store, &cb, space).unwrap();
+        let err = check_engines(&store, &eqi, space).unwrap_err().to_string();
         assert!(
             err.contains("run 0 of arm \"cold\" on peg") && err.contains("--infill cb"),
             "{err}"
@@ -711,11 +765,19 @@ mod tests {
                 event: Event::RunStarted(theirs),
             }])
             .unwrap();
-        let err = check_engines(&store, &cb).unwrap_err().to_string();
+        let err = check_engines(&store, &cb, space).unwrap_err().to_string();
         assert!(
             err.contains("run 3 (replicated from cell \"cell-b\") of arm \"cold\" on hex-nut")
-                && err.contains("--infill eqi"),
+                && err.contains("learned with [ConfidenceBound, Eqi], so no --infill"),
             "{err}"
         );
+        // Runs on another parameter space are neither continued nor drawn on.
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let mut elsewhere = runs.clone();
+        elsewhere.space.params[0].high += 1.0;
+        let other = elsewhere.started(0, "peg", 0, &cold(InfillKind::Eqi), vec![], None);
+        store.append(&Event::RunStarted(other)).unwrap();
+        check_engines(&store, &cb, space).unwrap();
     }
 }
