@@ -3,7 +3,9 @@
 # per seed and arm, two at a time, each in a data directory of its own; every finished
 # life's log is exported to OUT/SEED-ARM.jsonl.gz and the arms are paired life for life
 # with bench/pair_logs.py --per-log (a part's run has the same design and heap seeds in
-# every arm of a life seed).
+# every arm of a life seed). The comparisons and the table of part × arm (mean over lives
+# of each run's final mean, the source each part transferred from) cover every finished
+# life in OUT, whichever call made it.
 #
 #   bench/lives.sh OUT [SEEDS] [ARMS]      # default seeds 1,…,8, arms engram,paper,cold
 #
@@ -66,6 +68,33 @@ pair() {
     python3 "$here/bench/pair_logs.py" --per-log "$out/*-$1.jsonl.gz" "$out/*-$2.jsonl.gz"
 }
 has() { [[ ,$arms, == *,$1,* ]]; }
+# Per part and arm: the mean over lives of the run's final mean, its sd over lives, and
+# where the transfer came from (most often, how often, median PointNet distance).
+python3 - "$out" ${arms//,/ } <<'PY'
+import collections, glob, json, statistics, sys
+out, arms = sys.argv[1], sys.argv[2:]
+rows = collections.defaultdict(dict)
+for arm in arms:
+    by_part = collections.defaultdict(list)
+    for path in sorted(glob.glob(f"{out}/*-{arm}.json")):
+        if not glob.glob(path[:-len(".json")] + ".jsonl.gz"):
+            continue  # not finished
+        for run in json.load(open(path))["runs"]:
+            by_part[run["part"]].append(run)
+    for part, runs in by_part.items():
+        means = [r["final_mean"] for r in runs if r["final_mean"] is not None]
+        sources = collections.Counter(r["transfer_from"] for r in runs if r["transfer_from"])
+        cell = f"{statistics.mean(means):.1f} ± {statistics.stdev(means):.1f} ({len(means)})" if len(means) > 1 else "–"
+        if sources:
+            name, count = sources.most_common(1)[0]
+            d = statistics.median(r["distance"] for r in runs if r["transfer_from"] == name)
+            cell += f", from {name} {count}/{len(runs)} (d {d:.1f})"
+        rows[part][arm] = cell
+print("| part | " + " | ".join(f"{a}: final mean ± sd over lives (lives), source" for a in arms) + " |")
+print("|---" * (len(arms) + 1) + "|")
+for part, cells in rows.items():
+    print(f"| {part} | " + " | ".join(cells.get(a, "–") for a in arms) + " |")
+PY
 if has paper && has engram; then pair paper engram; fi
 if has cold && has engram; then pair cold engram; fi
 if has cold && has paper; then pair cold paper; fi

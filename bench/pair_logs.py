@@ -109,12 +109,15 @@ def main():
               f"B - A {m:+.1f} [{lo:+.1f}, {hi:+.1f}], p {p:.2g}")
         for part in sorted({r[0] for r in rows}):
             rng = random.Random(1)
-            d = [y - x for q, x, y, _ in rows if q == part]
+            of_part = [(x, y) for q, x, y, _ in rows if q == part]
+            d = [y - x for x, y in of_part]
+            means = (f"A {statistics.mean(x for x, _ in of_part):.1f} %, "
+                     f"B {statistics.mean(y for _, y in of_part):.1f} %")
             if len(d) < 2:
-                print(f"    {part}: {len(d)} pair of runs, {statistics.mean(d):+.1f}")
+                print(f"    {part}: {len(d)} pair of runs, {means}, B - A {statistics.mean(d):+.1f}")
                 continue
             m, lo, hi, p = compare(d, rng)
-            print(f"    {part}: {len(d)} pairs of runs, {m:+.1f} [{lo:+.1f}, {hi:+.1f}], p {p:.2g}")
+            print(f"    {part}: {len(d)} pairs of runs, {means}, B - A {m:+.1f} [{lo:+.1f}, {hi:+.1f}], p {p:.2g}")
 
 
 if __name__ == "__main__":
