@@ -33,8 +33,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     runs: u32,
     /// How a new part learns from the most similar known part (default: Engram's,
-    /// `prior`, ahead of the paper's `nearest` in the paired experiment: README
-    /// "Results").
+    /// `prior`, ahead of the paper's `nearest` in the paired experiment; in whole lives of
+    /// one run per part, no significant difference from it: README "Results").
     #[arg(long, value_enum, default_value_t = TransferArg::Prior)]
     transfer: TransferArg,
     /// Parameter sets transferred.
