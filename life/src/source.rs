@@ -33,7 +33,25 @@ pub fn lending<'a>(
 ) -> impl Iterator<Item = &'a ProceduralEntry> {
     procedural
         .ranked_in(object, space)
-        .filter(move |e| from_arm.is_none_or(|a| e.arm == a))
+        .filter(move |e| lends_to(from_arm, &e.arm))
+}
+
+/// Whether a run of arm `arm` lends to an arm that draws only on `from_arm`'s runs (or,
+/// with `None`, on every finished run).
+fn lends_to(from_arm: Option<&str>, arm: &str) -> bool {
+    from_arm.is_none_or(|a| a == arm)
+}
+
+impl Arm {
+    /// Whether a run of this arm on `part` may take its sets (and prior) from a finished
+    /// run of arm `arm` on `object` in the same space: what [`transfer_source`] draws on,
+    /// for a check that the two share what they must (`engram experiment`'s engines).
+    pub fn draws_on(&self, part: &str, object: &str, arm: &str) -> bool {
+        self.transfer_count > 0
+            && self.source.rank().is_some()
+            && object != part
+            && lends_to(self.from_arm.as_deref(), arm)
+    }
 }
 
 /// The parts other than `part` with finished runs on `space` (of arm `from_arm`, when

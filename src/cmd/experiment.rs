@@ -329,14 +329,10 @@ struct ArmRun {
 /// Whether step `s` continues run `r` or may draw sets from it: an arm's runs of a part
 /// are compared as one (this cell's runs are continued by the step of their arm and
 /// part), and a transfer arm draws its sets from its source arm's runs of the other
-/// parts, this cell's and the fleet's (`Arm::from_arm`).
+/// parts, this cell's and the fleet's ([`Arm::draws_on`]).
 fn touches(s: &Step, r: &ArmRun) -> bool {
     let continues = r.cell.is_none() && s.arm.name == r.arm && s.part == r.part;
-    let draws = s.arm.transfer_count > 0
-        && s.arm.source != SourceChoice::Random
-        && s.arm.from_arm.as_deref() == Some(r.arm.as_str())
-        && s.part != r.part;
-    continues || draws
+    continues || s.arm.draws_on(&s.part, &r.part, &r.arm)
 }
 
 /// The criterion of the first step of `steps` that touches `r` ([`touches`]) but learns
