@@ -676,7 +676,8 @@ def table(rows, noise, methods, functions):
         out.append(f"| {name} | " + " | ".join(cells) + " | " + versus_best_peer(rows, name, noise, methods) + " |")
     cpu = []
     for m in methods:
-        s = [x["cpu_per_proposal"] for x in rows if x["method"] == m
+        # Rows measured outside the harness (a working-tree variant's) may carry no time.
+        s = [x["cpu_per_proposal"] for x in rows if x["method"] == m and x.get("cpu_per_proposal") is not None
              and x["function"] in functions and x["noise"] in (noise, 0.0)]
         cpu.append(f"{statistics.median(s) * 1e3:.3g} ms" if s and m != "random" else "–")
     out.append("| CPU per proposal (median over runs) | " + " | ".join(cpu) + " | |")

@@ -12,7 +12,9 @@ use super::rng::Rng;
 pub struct CmaesSettings {
     /// Initial step size as a fraction of each dimension's range.
     pub sigma0: f64,
-    /// Objective evaluations over all restarts.
+    /// Objective evaluations over all restarts: a run that has not converged when they
+    /// are spent ends the search (with the default settings, past three dimensions the
+    /// first run spends them all; docs/optimiser.md, "The acquisition's optimiser").
     pub evals_max: usize,
     /// Restarts after the first run.
     pub restarts: usize,
@@ -60,8 +62,8 @@ impl CmaesSettings {
 
 impl Default for CmaesSettings {
     /// Engram's: 512 screened candidates choose the starts, 1 000 evaluations (no worse
-    /// than 2 000 on the paired ablation of `bench/peers.py`, README "Optimiser", at half
-    /// the cost).
+    /// than 2 000 on the paired ablation of `bench/peers.py`, docs/optimiser.md, at half
+    /// the cost; nor than sharing them out among the starts or 4 000).
     fn default() -> Self {
         CmaesSettings {
             sigma0: 0.25,

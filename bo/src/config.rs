@@ -300,7 +300,7 @@ impl BoConfigBuilder {
         self
     }
     /// Confidence-bound exploration weight κ ≥ 0 (default 3: better than 1 and 2 and
-    /// level with 4 on the paired benchmark, README "Optimiser").
+    /// level with 4 on the paired benchmark, docs/optimiser.md).
     pub fn kappa(mut self, kappa: f64) -> Self {
         self.config.kappa = kappa;
         self

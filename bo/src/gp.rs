@@ -83,7 +83,7 @@ pub struct GpSettings {
     /// [`KNOWN_SHARE_LOG_VARIANCE`], instead of at LogN(−4, 1). A share of the sample
     /// variance, not of the model's own variance v: centring the model's noise
     /// (1 − α)·v on the known noise instead did worse on the benchmark's success rate
-    /// (90 paired seeds, README "Optimiser"), as a model whose v exceeds the sample
+    /// (90 paired seeds, docs/optimiser.md), as a model whose v exceeds the sample
     /// variance then keeps less noise. Data, not a setting: the optimiser sets it per
     /// fit. No effect under the flat prior.
     pub noise_variance: Option<f64>,

@@ -1,7 +1,7 @@
 //! The noise an evaluator reports. A score that is a success rate over counted attempts
 //! (a grasp score: successes out of 15 grasps) has a sampling variance known from the
 //! counts; the likelihood alone cannot tell noise from short length-scales at a few
-//! dozen points (its fits sit at the noise prior's mode, README "Optimiser"), so a model
+//! dozen points (its fits sit at the noise prior's mode, docs/optimiser.md), so a model
 //! does better to be told.
 
 /// The attempts behind one score and the successes among them; zero attempts when the

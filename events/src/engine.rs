@@ -198,7 +198,7 @@ pub enum HyperPrior {
     /// [`HyperPrior::DimensionScaled`] with the noise share's log-normal taken as a
     /// density over ln(1 − α) (no 1/(1 − α) factor): the MAP fit is then not rewarded
     /// for a vanishing noise share, the way out that lets short length-scales explain
-    /// noise (measured on Ackley-5, README "Optimiser"). Not the default.
+    /// noise (measured on Ackley-5, docs/optimiser.md). Not the default.
     DimensionScaledLogShare,
 }
 

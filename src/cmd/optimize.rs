@@ -45,7 +45,7 @@ pub struct Args {
     /// The paper's engine, for comparison: mlrMBO's EQI (τ for τ², nugget in s), a plain
     /// maximum-likelihood fit on every point at every proposal, CMA-ES from the best
     /// evaluated point. The default engine adds priors on the GP's hyper-parameters,
-    /// screened starts for CMA-ES and warm-started refits (README: "Optimiser").
+    /// screened starts for CMA-ES and warm-started refits (docs/optimiser.md).
     #[arg(long)]
     paper_compat: bool,
     /// Kernel of the surrogate. Default: `select` (chosen at each fit by posterior)
@@ -130,7 +130,7 @@ impl Args {
         })
     }
 
-    /// The kernel asked for, or the engine's own ([`engine_kernel`]; README "Optimiser"
+    /// The kernel asked for, or the engine's own ([`engine_kernel`]; docs/optimiser.md
     /// has the benchmark behind it).
     fn kernel_kind(&self, infill: InfillKind) -> KernelKind {
         self.kernel
