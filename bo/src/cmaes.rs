@@ -13,7 +13,7 @@ pub struct CmaesSettings {
     /// Initial step size as a fraction of each dimension's range.
     pub sigma0: f64,
     /// Objective evaluations over all restarts: a run that has not converged when they
-    /// are spent ends the search (with the default settings, past three dimensions the
+    /// are spent ends the search (with the default settings, in 6–9 dimensions the
     /// first run spends them all; docs/optimiser.md, "The acquisition's optimiser").
     pub evals_max: usize,
     /// Restarts after the first run.
