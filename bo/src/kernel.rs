@@ -243,7 +243,7 @@ crate::dense::wide_fn! {
 }
 
 crate::dense::wide_fn! {
-    /// Σ_p weights[p] · [`dlog_factor`](h_kp · s_k) for each dimension k, the distances
+    /// Σ_p weights\[p\] · [`dlog_factor`]`(h_kp · s_k)` for each dimension k, the distances
     /// `h` dimension-major as in [`correlations_of_pairs`]: the kernel's part of the
     /// likelihood's gradient in θ (summed in [`crate::dense::dot`]'s fixed order).
     pub fn weighted_dlog_sums(kind: Kernel, h: &[f64], scale: &[f64], weights: &[f64]) -> Vec<f64> {

@@ -216,7 +216,7 @@ impl Receive for CloudSubscriber {
     }
 }
 
-/// The subscriber port of a topic's payload type (see [`Bus::subscriber`]).
+/// The subscriber port of a topic's payload type (see [`Bus::inbox`]).
 pub trait Subscribable: Send + 'static {
     /// The port.
     type Port: Receive;

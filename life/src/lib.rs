@@ -9,7 +9,7 @@
 //!   similarity among parts tuned in the same parameter space);
 //! - [`system`] — the actor system of one process (memory, similarity, optimizer,
 //!   evaluator and robots), started and stopped as one;
-//! - [`drive`] — **the one function that drives every run** (`engram life`,
+//! - [`drive()`](fn@drive) — **the one function that drives every run** (`engram life`,
 //!   `engram optimize`, `engram demo`, the experiments): a `Drive` message to the
 //!   optimizer actor, whose [`engram_bo::run::Run`] state machine does the rest;
 //! - [`life`] — the loop itself, resumable: its progress is a fold over the log, so a
