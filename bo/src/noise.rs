@@ -19,9 +19,10 @@ pub struct Counts {
 const UNITS: [f64; 4] = [1.0, -1.0, 100.0, -100.0];
 
 /// The mean sampling variance of binomial scores `values`, in their own units, from the
-/// `counts` behind each: every value must be the success rate as a fraction or a percentage, of either sign, to
-/// within half a count (a rounded percentage still is one). `None` — the noise is not known — unless
-/// every value has attempts, some value has successes, and every value is that rate.
+/// `counts` behind each: every value must be the success rate as a fraction or a
+/// percentage, of either sign, to within half a count (a rounded percentage still is
+/// one). `None` — the noise is not known — unless every value has attempts, some value
+/// has successes, and every value is that rate.
 ///
 /// A rate p̂ = (s + ½)/(a + 1) (a rate of 0 or 1 still has a variance) gives the
 /// variance unit² · p̂(1 − p̂)/a.
