@@ -626,13 +626,16 @@ def versus_best_peer(rows, name, noise, methods):
     return f"{statistics.median(mine) / best:.2f} vs {who} (p {p})"
 
 
-def paired_table(rows, noise, base, methods, functions):
+def paired_table(rows, noise, base, methods, functions, stat="median"):
     """Each method against `base` on the same seeds (Engram's variants share the design
-    and the noise stream of a seed): median log2 of the regret ratio, Wilcoxon p."""
+    and the noise stream of a seed): median (or mean) log2 of the regret ratio, Wilcoxon p.
+    The mean, with the counts of seeds better and worse, is the informative one for a
+    variant that changes few seeds (the median is then 0)."""
     from scipy.stats import wilcoxon
     present = [f for f in functions if any(x["function"] == f for x in rows)]
-    out = [f"median log2(regret ÷ {base}'s) over paired seeds at {noise:.0%} noise, Wilcoxon p in "
-           "brackets; negative: better than the base", "",
+    counts = ", then seeds better:worse" if stat == "mean" else ""
+    out = [f"{stat} log2(regret ÷ {base}'s) over paired seeds at {noise:.0%} noise, Wilcoxon p in "
+           f"brackets{counts}; negative: better than the base", "",
            "| variant | " + " | ".join(present) + " | mean |", "|---|" + "---|" * (len(present) + 1)]
     for m in methods:
         if m == base:
@@ -647,7 +650,11 @@ def paired_table(rows, noise, base, methods, functions):
                 cells.append("–")
                 continue
             p = wilcoxon(d).pvalue if any(d) else 1.0
-            cells.append(f"{statistics.median(d):+.2f} ({p:.2g})")
+            if stat == "mean":
+                better, worse = sum(v < 0 for v in d), sum(v > 0 for v in d)
+                cells.append(f"{statistics.mean(d):+.2f} ({p:.2g}) {better}:{worse}")
+            else:
+                cells.append(f"{statistics.median(d):+.2f} ({p:.2g})")
             means.append(statistics.mean(d))
         if means:  # a variant not run at this noise gets no row
             out.append(f"| {m} | " + " | ".join(cells) + f" | {statistics.mean(means):+.2f} |")
@@ -702,6 +709,8 @@ def main():
     ap.add_argument("--table", action="store_true", help="only print the tables of stored results")
     ap.add_argument("--results", default=os.path.join(OUT, "results.jsonl"), help="the JSON-lines store")
     ap.add_argument("--paired-against", help="print each method against this one, paired by seed")
+    ap.add_argument("--paired-stat", choices=["median", "mean"], default="median",
+                    help="with --paired-against: the median or the mean log2 ratio per cell (mean: with seed counts)")
     ap.add_argument("--engram-exe", help="a prebuilt ask_tell binary (default: build target/release/...)")
     ap.add_argument("--trace", action="store_true",
                     help="new runs' rows carry every observed point's true regret and coordinates on a bound")
@@ -764,7 +773,8 @@ def main():
         if args.bounds:
             print(bounds_table(rows, noise, methods, args.functions.split(",")))
         elif args.paired_against:
-            print(paired_table(rows, noise, args.paired_against, methods, args.functions.split(",")))
+            print(paired_table(rows, noise, args.paired_against, methods, args.functions.split(","),
+                               args.paired_stat))
         else:
             print(table(rows, noise, methods, args.functions.split(",")))
         print()
