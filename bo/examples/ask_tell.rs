@@ -4,10 +4,13 @@
 //! `cargo run --release -p engram-bo --example ask_tell -- DIM SEED [KNOB…]`
 //!
 //! Without knobs: Engram's defaults (a confidence bound with κ = 3, the kernel selected
-//! at each fit, the recommendation over the whole box). Knobs, applied in order, for the ablations:
+//! at each fit, the recommendation over the whole box unless a smooth model's is better
+//! supported). Knobs, applied in order, for the ablations:
 //! `paper` (the paper's engine, `--paper-compat`), `eqi`, `ei`, `nei`, `cb` (criteria),
-//! `kappa=K`, `rec=evaluated|box|boxW` (the recommendation: evaluated points, or the box
-//! minimiser of mean + W sd), `warp=yj|none` (output warping), `variance=unit`
+//! `kappa=K`, `rec=evaluated|box|boxW|supported|supportedR` (the recommendation: evaluated
+//! points, the box minimiser of mean + W sd, or that of mean + 1 sd with a smooth model's
+//! taken where its nearest evaluation is closer than R (½) times the first's),
+//! `warp=yj|none` (output warping), `variance=unit`
 //! (signal variance fixed instead of profiled), `prior=flat|dim|dimlog`
 //! (ML or MAP fit), `screen=N` (random candidates screened for the criterion's maximiser's
 //! starts), `restarts=N`, `evals=N` (CMA-ES), `theta_max=V`, `kernel=m32|m52|se|select` (default: `select` under the
@@ -101,6 +104,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "eqi" => infill = Some(InfillKind::Eqi),
             "nei" => infill = Some(InfillKind::NoisyEi),
             "rec" if value == "evaluated" => builder = builder.recommend(Recommend::Evaluated),
+            "rec" if value.starts_with("supported") => {
+                let ratio = value.trim_start_matches("supported");
+                let ratio = if ratio.is_empty() {
+                    0.5
+                } else {
+                    ratio.parse()?
+                };
+                builder = builder.recommend(Recommend::Supported {
+                    sd_weight: 1.0,
+                    ratio,
+                });
+            }
             "rec" => {
                 let sd_weight = value.strip_prefix("box").ok_or(usage)?;
                 let sd_weight = if sd_weight.is_empty() {

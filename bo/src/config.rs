@@ -148,11 +148,16 @@ impl BoConfig {
 
     /// Where the recommendation is looked for: as set, or by default over the whole box
     /// (mean + 1 sd) for the confidence bound — Engram's engine, whose exploration leaves
-    /// the evaluated points sparse near the optimum — and among the evaluated points
-    /// (the paper's `best.predicted`) for the other criteria.
+    /// the evaluated points sparse near the optimum — unless a smooth model's point is
+    /// more than twice as close to an evaluation ([`Recommend::Supported`], ratio ½);
+    /// and among the evaluated points (the paper's `best.predicted`) for the other
+    /// criteria.
     pub fn recommend(&self) -> Recommend {
         self.recommend.unwrap_or(match self.infill {
-            InfillKind::ConfidenceBound => Recommend::Box { sd_weight: 1.0 },
+            InfillKind::ConfidenceBound => Recommend::Supported {
+                sd_weight: 1.0,
+                ratio: 0.5,
+            },
             _ => Recommend::Evaluated,
         })
     }
@@ -401,7 +406,9 @@ impl BoConfigBuilder {
         if !(c.beta > 0.0 && c.beta < 1.0) {
             return Err(ConfigError::Beta(c.beta));
         }
-        if let Some(Recommend::Box { sd_weight }) = c.recommend {
+        if let Some(Recommend::Box { sd_weight } | Recommend::Supported { sd_weight, .. }) =
+            c.recommend
+        {
             if !(sd_weight.is_finite() && sd_weight >= 0.0) {
                 return Err(ConfigError::Recommend(sd_weight));
             }

@@ -46,6 +46,7 @@ pub mod noise;
 pub mod normal;
 pub mod optimizer;
 pub mod prior;
+pub mod recommend;
 pub mod record;
 pub mod run;
 pub mod schedule;

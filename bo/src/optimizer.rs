@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use engram_events::{Direction, Evaluation, InfillKind, Phase, TrialEvaluated};
+use engram_events::{Direction, Evaluation, InfillKind, KernelKind, Phase, TrialEvaluated};
 
 use super::acquisition::{Acquisition, Criterion};
 use super::cmaes;
@@ -15,6 +15,7 @@ use super::gp::{Gp, GpError, GpSettings};
 use super::lhs::maximin_lhs;
 use super::noise::{binomial_variance, Counts};
 use super::prior::{data_weight, fit_source, PriorMean};
+use super::recommend;
 use super::rng::{Purpose, Rng};
 use super::schedule::AnchorFit;
 use super::warp::{OutputWarp, Warp};
@@ -560,12 +561,33 @@ impl Optimizer {
 
     /// [`Optimizer::final_model`] on the run's `data`.
     fn final_model_on(&self, data: &ModelData) -> Result<Option<FinalModel>, BoError> {
+        self.final_fit(data, |_| {})
+    }
+
+    /// The second model of [`Recommend::Supported`]: the final model's data fitted with
+    /// a squared-exponential kernel by one L-BFGS run from the prior's start — the
+    /// smoothest account of the data, BoTorch's way of fitting.
+    fn smooth_model_on(&self, data: &ModelData) -> Result<Option<FinalModel>, BoError> {
+        self.final_fit(data, |s| {
+            s.kernel = KernelKind::SquaredExponential;
+            s.starts = 1;
+            s.screened = 1;
+        })
+    }
+
+    /// A model of the recommendation, its settings the run's changed by `adjust`.
+    fn final_fit(
+        &self,
+        data: &ModelData,
+        adjust: impl FnOnce(&mut GpSettings),
+    ) -> Result<Option<FinalModel>, BoError> {
         let (x, y) = (&data.x, &data.y);
         if x.len() < 2 {
             return Ok(None);
         }
         let (prior, r, warp) = self.residuals(x, y);
-        let (kx, ky, settings) = self.kept_fit(x, y, &data.counts, &r);
+        let (kx, ky, mut settings) = self.kept_fit(x, y, &data.counts, &r);
+        adjust(&mut settings);
         let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 0);
         let gp = Gp::fit(&kx, &ky, &settings, &mut rng)?;
         Ok(Some((gp.with_prior_mean(prior.clone()), kx, warp)))
@@ -581,8 +603,9 @@ impl Optimizer {
     /// The recommended point, fixed once the final phase begins: by the configuration's
     /// [`Recommend`], the evaluated point of best posterior mean (mlrMBO's
     /// `best.predicted`), or the point of the box minimising mean + `sd_weight` · sd that
-    /// a local search from there finds (kept only if it beats that point); without a
-    /// model, the best observed point.
+    /// a local search from there finds (kept only if it beats that point), or that
+    /// point unless a smooth model's lies much nearer an evaluation; without a model, the
+    /// best observed point. Its prediction is always the run's final model's.
     pub fn recommendation(&mut self) -> Result<Recommendation, BoError> {
         if let Some(r) = &self.recommendation {
             return Ok(r.clone());
@@ -591,40 +614,29 @@ impl Optimizer {
         let rec = match self.final_model_on(&data)? {
             // Among the points the model holds.
             Some((gp, x, warp)) => {
-                let means = gp.predict_many(&x);
-                let (i, m) = means
-                    .iter()
-                    .enumerate()
-                    .min_by(|a, b| a.1.mean.total_cmp(&b.1.mean))
-                    .map(|(i, p)| (i, p.mean))
-                    .unwrap_or((0, 0.0));
+                let search = || Rng::stream(self.config.seed, Purpose::FinalModel, 1);
                 let (unit, m) = match self.config.recommend() {
-                    Recommend::Evaluated => (x[i].clone(), m),
+                    Recommend::Evaluated => recommend::best_evaluated(&gp, &x),
                     Recommend::Box { sd_weight } => {
-                        let mut risk = |pop: &[Vec<f64>]| -> Vec<f64> {
-                            gp.predict_many(pop)
-                                .into_iter()
-                                .map(|p| p.mean + sd_weight * p.sd)
-                                .collect()
-                        };
-                        let d = self.config.dim;
-                        let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 1);
-                        let found = cmaes::minimize_from(
-                            &mut risk,
-                            &[x[i].clone()],
-                            &vec![0.0; d],
-                            &vec![1.0; d],
-                            &cmaes::CmaesSettings::local_search(),
-                            &mut rng,
-                        );
-                        let at_best = means[i].mean + sd_weight * means[i].sd;
-                        if found.f < at_best {
-                            let unit: Vec<f64> =
-                                found.x.iter().map(|v| v.clamp(0.0, 1.0)).collect();
-                            let m = gp.predict(&unit).mean;
-                            (unit, m)
-                        } else {
-                            (x[i].clone(), m)
+                        recommend::box_minimum(&gp, &x, sd_weight, &mut search())
+                    }
+                    Recommend::Supported { sd_weight, ratio } => {
+                        let own = recommend::box_minimum(&gp, &x, sd_weight, &mut search());
+                        // A second opinion: a failed fit leaves the run's own point.
+                        let smooth = self.smooth_model_on(&data).ok().flatten();
+                        match smooth {
+                            Some((smooth, sx, _)) => {
+                                let (other, _) =
+                                    recommend::box_minimum(&smooth, &sx, sd_weight, &mut search());
+                                if recommend::better_supported(&other, &own.0, &data.x, ratio) {
+                                    // Predicted by the run's model, as on a resume.
+                                    let m = gp.predict(&other).mean;
+                                    (other, m)
+                                } else {
+                                    own
+                                }
+                            }
+                            None => own,
                         }
                     }
                 };

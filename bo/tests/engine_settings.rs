@@ -17,15 +17,20 @@ const EVERY_INFILL: [InfillKind; 5] = [
 ];
 
 #[test]
-fn today_s_defaults_are_the_engine_of_runs_recorded_before_the_settings_were() {
-    // Until a default changes: then this test compares the new defaults against the
-    // settings of the schema that introduced them, and `schema_v3` stays as it is.
+fn today_s_defaults_are_the_engine_of_runs_recorded_before_the_settings_were_but_for_its_changes() {
+    // Each default changed since schema v3 (whose runs record no settings and resume
+    // with `schema_v3`, which stays as it is) is listed here; every other setting is v3's.
     for infill in EVERY_INFILL {
-        assert_eq!(
-            default_engine(infill),
-            EngineSettings::schema_v3(infill),
-            "{infill:?}"
-        );
+        let mut expected = EngineSettings::schema_v3(infill);
+        if infill == InfillKind::ConfidenceBound {
+            // Since schema v4's runs record it: the box point unless a smooth model's
+            // is better supported by the evaluations.
+            expected.recommend = Recommend::Supported {
+                sd_weight: 1.0,
+                ratio: 0.5,
+            };
+        }
+        assert_eq!(default_engine(infill), expected, "{infill:?}");
     }
 }
 

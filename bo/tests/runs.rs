@@ -344,12 +344,18 @@ fn constant_scores_do_not_crash_the_model() {
 }
 
 #[test]
-fn the_box_recommendation_is_the_default_of_the_confidence_bound_only() {
+fn the_supported_box_recommendation_is_the_default_of_the_confidence_bound_only() {
     let cb = BoConfig::builder(2)
         .infill(InfillKind::ConfidenceBound)
         .build()
         .unwrap();
-    assert_eq!(cb.recommend(), Recommend::Box { sd_weight: 1.0 });
+    assert_eq!(
+        cb.recommend(),
+        Recommend::Supported {
+            sd_weight: 1.0,
+            ratio: 0.5
+        }
+    );
     for infill in [InfillKind::Eqi, InfillKind::EqiPaperCompat, InfillKind::Ei] {
         let c = BoConfig::builder(2).infill(infill).build().unwrap();
         assert_eq!(c.recommend(), Recommend::Evaluated, "{infill:?}");
@@ -366,6 +372,24 @@ fn the_box_recommendation_is_the_default_of_the_confidence_bound_only() {
             .build()
             .unwrap_err();
         assert!(err.to_string().contains("sd weight"), "{err}");
+        let err = BoConfig::builder(2)
+            .recommend(Recommend::Supported {
+                sd_weight: bad,
+                ratio: 0.5,
+            })
+            .build()
+            .unwrap_err();
+        assert!(err.to_string().contains("sd weight"), "{err}");
+    }
+    for bad in [-0.1, 1.5, f64::NAN] {
+        let err = BoConfig::builder(2)
+            .recommend(Recommend::Supported {
+                sd_weight: 1.0,
+                ratio: bad,
+            })
+            .build()
+            .unwrap_err();
+        assert!(err.to_string().contains("recommend.ratio"), "{err}");
     }
 }
 
@@ -474,4 +498,91 @@ fn counted_scores_tell_the_engine_their_noise_and_resume_the_same() {
         }
         assert_eq!(told[kill_at..], rest[..], "kill at {kill_at}");
     }
+}
+
+/// Levy on [−10, 10]^d (unit cube mapped), global minimum 0 at x = 1: a bowl of ripples
+/// whose bottom a rough model's box search overshoots.
+fn levy(u: &[f64]) -> f64 {
+    let pi = std::f64::consts::PI;
+    let w: Vec<f64> = u.iter().map(|v| 1.0 + (20.0 * v - 11.0) / 4.0).collect();
+    let last = w[w.len() - 1];
+    let inner: f64 = w[..w.len() - 1]
+        .iter()
+        .map(|wi| (wi - 1.0).powi(2) * (1.0 + 10.0 * (pi * wi + 1.0).sin().powi(2)))
+        .sum();
+    (pi * w[0]).sin().powi(2)
+        + inner
+        + (last - 1.0).powi(2) * (1.0 + (2.0 * pi * last).sin().powi(2))
+}
+
+#[test]
+fn a_supported_recommendation_is_the_box_point_or_one_much_nearer_the_evaluations() {
+    // The same trials recommended three ways: `Supported` keeps the box point unless the
+    // smooth model's lies nearer an evaluation than half the box point's distance; with
+    // ratio 0 it never does. Some seed must take the smooth point, or the rule is dead.
+    let nearest = |u: &[f64], points: &[Vec<f64>]| -> f64 {
+        points
+            .iter()
+            .map(|p| {
+                p.iter()
+                    .zip(u)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut taken = 0;
+    for seed in 0..8 {
+        let run = |recommend| {
+            let config = BoConfig::builder(4)
+                .budget(Budget {
+                    init: 10,
+                    infill: 30,
+                    final_evals: 1,
+                })
+                .direction(Direction::Minimize)
+                .infill(InfillKind::ConfidenceBound)
+                .kernel(KernelKind::Selected)
+                .recommend(recommend)
+                .seed(seed)
+                .build()
+                .unwrap();
+            let mut opt = Optimizer::new(config);
+            let mut log = Vec::new();
+            run_to_end(&mut opt, &mut Rng::new(seed + 7), levy, &mut log);
+            let evaluated: Vec<Vec<f64>> = log
+                .into_iter()
+                .filter(|p| p.phase != Phase::Final)
+                .map(|p| p.unit)
+                .collect();
+            (opt.recommendation().unwrap(), evaluated)
+        };
+        let (boxed, evaluated) = run(Recommend::Box { sd_weight: 1.0 });
+        let supported = |ratio| {
+            let (rec, points) = run(Recommend::Supported {
+                sd_weight: 1.0,
+                ratio,
+            });
+            assert_eq!(points, evaluated, "seed {seed}: the trials differ");
+            rec
+        };
+        assert_eq!(
+            supported(0.0),
+            boxed,
+            "seed {seed}: ratio 0 left the box point"
+        );
+        let rec = supported(0.5);
+        if rec.unit != boxed.unit {
+            taken += 1;
+            let (own, other) = (
+                nearest(&boxed.unit, &evaluated),
+                nearest(&rec.unit, &evaluated),
+            );
+            assert!(other < 0.5 * own, "seed {seed}: {other} vs {own}");
+        } else {
+            assert_eq!(rec, boxed, "seed {seed}");
+        }
+    }
+    assert!(taken > 0, "no seed took the smooth model's point");
 }

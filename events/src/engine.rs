@@ -169,6 +169,18 @@ pub enum Recommend {
         /// Weight of the posterior sd: 0 for the mean alone, > 0 to avoid uncertain places.
         sd_weight: f64,
     },
+    /// The [`Recommend::Box`] point, or that of a smooth second model (squared
+    /// exponential, one fit from the prior's start) where the run's model extrapolates:
+    /// the second's nearest evaluated point is closer than `ratio` times the first's.
+    /// A rough model's box minimum far from every evaluation is an extrapolation (on
+    /// Levy-8, of a bowl it cannot see); a minimum among the evaluations is evidence.
+    Supported {
+        /// Weight of the posterior sd in both models' box minimum.
+        sd_weight: f64,
+        /// How much closer to an evaluation the second model's point must be, in [0, 1]
+        /// (0: never the second).
+        ratio: f64,
+    },
 }
 
 /// How the total variance v = σ² + τ² of the standardised observations is set.

@@ -327,8 +327,15 @@ impl EngineSettings {
     /// outside, or a corrupt one, is refused by the name of the setting, never run.
     pub fn validate(&self) -> Result {
         within("engine.kappa", self.kappa, 0.0, 100.0)?;
-        if let Recommend::Box { sd_weight } = self.recommend {
-            within("engine.recommend.sd_weight", sd_weight, 0.0, 100.0)?;
+        match self.recommend {
+            Recommend::Evaluated => {}
+            Recommend::Box { sd_weight } => {
+                within("engine.recommend.sd_weight", sd_weight, 0.0, 100.0)?;
+            }
+            Recommend::Supported { sd_weight, ratio } => {
+                within("engine.recommend.sd_weight", sd_weight, 0.0, 100.0)?;
+                within("engine.recommend.ratio", ratio, 0.0, 1.0)?;
+            }
         }
         let fit = &self.fit;
         within("engine.fit.theta_min", fit.theta_min, 1e-6, 1e3)?;

@@ -190,8 +190,15 @@ fn engine_setting_variants_keep_their_numbers() {
         [Variance::Profiled, Variance::UnitSignal].map(index),
         [0, 1]
     );
-    let recommend = [Recommend::Evaluated, Recommend::Box { sd_weight: 1.0 }];
-    assert_eq!(recommend.map(index), [0, 1]);
+    let recommend = [
+        Recommend::Evaluated,
+        Recommend::Box { sd_weight: 1.0 },
+        Recommend::Supported {
+            sd_weight: 1.0,
+            ratio: 0.5,
+        },
+    ];
+    assert_eq!(recommend.map(index), [0, 1, 2]);
     let batch = [BatchStrategy::KrigingBeliever, BatchStrategy::ConstantLiar];
     assert_eq!(batch.map(index), [0, 1]);
     assert_eq!(
