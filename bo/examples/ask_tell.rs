@@ -105,11 +105,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "nei" => infill = Some(InfillKind::NoisyEi),
             "rec" if value == "evaluated" => builder = builder.recommend(Recommend::Evaluated),
             "rec" if value.starts_with("supported") => {
-                let ratio = value.trim_start_matches("supported");
+                let ratio = value.strip_prefix("supported").unwrap_or_default();
                 let ratio = if ratio.is_empty() {
                     0.5
                 } else {
-                    ratio.parse()?
+                    ratio
+                        .parse()
+                        .map_err(|e| format!("rec={value}: the ratio: {e}"))?
                 };
                 builder = builder.recommend(Recommend::Supported {
                     sd_weight: 1.0,

@@ -55,7 +55,7 @@ pub enum ConfigError {
     /// value that is not finite; or a similarity weight outside [0, 1].
     #[error("transfer prior: {0}")]
     BadPrior(String),
-    /// A box recommendation's sd weight negative or not finite.
+    /// A box (or supported box) recommendation's sd weight negative or not finite.
     #[error("the recommendation's sd weight must be finite and ≥ 0, got {0}")]
     Recommend(f64),
     /// Parallel proposals = 0.

@@ -111,7 +111,8 @@ struct ModelData {
     counts: Vec<Counts>,
 }
 
-/// The run's recommendation: the evaluated point with the best posterior mean.
+/// The run's recommendation: where its [`Recommend`] puts the optimum, with the final
+/// model's prediction there.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recommendation {
     /// The point.
@@ -565,8 +566,9 @@ impl Optimizer {
     }
 
     /// The second model of [`Recommend::Supported`]: the final model's data fitted with
-    /// a squared-exponential kernel by one L-BFGS run from the prior's start — the
-    /// smoothest account of the data, BoTorch's way of fitting.
+    /// a squared-exponential kernel by one L-BFGS run from the fit's first start (the
+    /// prior's long length-scales under a MAP fit) — the smoothest account of the data,
+    /// BoTorch's way of fitting.
     fn smooth_model_on(&self, data: &ModelData) -> Result<Option<FinalModel>, BoError> {
         self.final_fit(data, |s| {
             s.kernel = KernelKind::SquaredExponential;
@@ -612,7 +614,6 @@ impl Optimizer {
         }
         let data = self.model_data();
         let rec = match self.final_model_on(&data)? {
-            // Among the points the model holds.
             Some((gp, x, warp)) => {
                 let search = || Rng::stream(self.config.seed, Purpose::FinalModel, 1);
                 let (unit, m) = match self.config.recommend() {
@@ -622,8 +623,16 @@ impl Optimizer {
                     }
                     Recommend::Supported { sd_weight, ratio } => {
                         let own = recommend::box_minimum(&gp, &x, sd_weight, &mut search());
-                        // A second opinion: a failed fit leaves the run's own point.
-                        let smooth = self.smooth_model_on(&data).ok().flatten();
+                        // A second opinion: a fit that finds no factorable model leaves
+                        // the run's own point; any other failure is a bug, and surfaces.
+                        let smooth = if ratio > 0.0 {
+                            match self.smooth_model_on(&data) {
+                                Err(BoError::Model(GpError::Singular)) => None,
+                                other => other?,
+                            }
+                        } else {
+                            None
+                        };
                         match smooth {
                             Some((smooth, sx, _)) => {
                                 let (other, _) =

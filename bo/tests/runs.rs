@@ -3,7 +3,7 @@
 use engram_bo::rng::Rng;
 use engram_bo::schedule::ModelSchedule;
 use engram_bo::warp::OutputWarp;
-use engram_bo::Recommend;
+use engram_bo::{recommend, Recommend};
 use engram_bo::{
     BatchStrategy, BoConfig, BoConfigBuilder, BoError, Evaluation, Optimizer, Proposal,
 };
@@ -519,26 +519,16 @@ fn levy(u: &[f64]) -> f64 {
 fn a_supported_recommendation_is_the_box_point_or_one_much_nearer_the_evaluations() {
     // The same trials recommended three ways: `Supported` keeps the box point unless the
     // smooth model's lies nearer an evaluation than half the box point's distance; with
-    // ratio 0 it never does. Some seed must take the smooth point, or the rule is dead.
-    let nearest = |u: &[f64], points: &[Vec<f64>]| -> f64 {
-        points
-            .iter()
-            .map(|p| {
-                p.iter()
-                    .zip(u)
-                    .map(|(a, b)| (a - b).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .fold(f64::INFINITY, f64::min)
-    };
+    // ratio 0 it never does. Where it takes the smooth point, a resume from the log
+    // recommends the same point with the same prediction (the run's own model's). Some
+    // seed must take the smooth point, or the rule is dead.
     let mut taken = 0;
     for seed in 0..8 {
         let run = |recommend| {
             let config = BoConfig::builder(4)
                 .budget(Budget {
                     init: 10,
-                    infill: 30,
+                    infill: 20,
                     final_evals: 1,
                 })
                 .direction(Direction::Minimize)
@@ -548,38 +538,52 @@ fn a_supported_recommendation_is_the_box_point_or_one_much_nearer_the_evaluation
                 .seed(seed)
                 .build()
                 .unwrap();
-            let mut opt = Optimizer::new(config);
-            let mut log = Vec::new();
-            run_to_end(&mut opt, &mut Rng::new(seed + 7), levy, &mut log);
-            let evaluated: Vec<Vec<f64>> = log
-                .into_iter()
-                .filter(|p| p.phase != Phase::Final)
-                .map(|p| p.unit)
-                .collect();
-            (opt.recommendation().unwrap(), evaluated)
+            let mut opt = Optimizer::new(config.clone());
+            let mut noise = Rng::new(seed + 7);
+            let mut trials = Vec::new();
+            while let Some(p) = opt.ask().unwrap() {
+                let y = levy(&p.unit) + noise.normal();
+                opt.tell(p.iteration, &Evaluation::score(y)).unwrap();
+                trials.push(as_trial(0, &p, Some(y)));
+            }
+            (opt.recommendation().unwrap(), trials, config)
         };
-        let (boxed, evaluated) = run(Recommend::Box { sd_weight: 1.0 });
+        let (boxed, trials, _) = run(Recommend::Box { sd_weight: 1.0 });
+        let evaluated: Vec<Vec<f64>> = trials
+            .iter()
+            .filter(|t| t.phase != Phase::Final)
+            .map(|t| t.unit_params.clone())
+            .collect();
         let supported = |ratio| {
-            let (rec, points) = run(Recommend::Supported {
+            let (rec, again, config) = run(Recommend::Supported {
                 sd_weight: 1.0,
                 ratio,
             });
-            assert_eq!(points, evaluated, "seed {seed}: the trials differ");
-            rec
+            let points = again.iter().filter(|t| t.phase != Phase::Final).count();
+            assert_eq!(
+                again[..points],
+                trials[..points],
+                "seed {seed}: the trials differ"
+            );
+            (rec, again, config)
         };
         assert_eq!(
-            supported(0.0),
+            supported(0.0).0,
             boxed,
             "seed {seed}: ratio 0 left the box point"
         );
-        let rec = supported(0.5);
+        let (rec, again, config) = supported(0.5);
         if rec.unit != boxed.unit {
             taken += 1;
-            let (own, other) = (
-                nearest(&boxed.unit, &evaluated),
-                nearest(&rec.unit, &evaluated),
-            );
+            let own = recommend::nearest_distance(&boxed.unit, &evaluated);
+            let other = recommend::nearest_distance(&rec.unit, &evaluated);
             assert!(other < 0.5 * own, "seed {seed}: {other} vs {own}");
+            let mut resumed = Optimizer::resume(config, &again).unwrap();
+            assert_eq!(
+                resumed.recommendation().unwrap(),
+                rec,
+                "seed {seed}: resumed"
+            );
         } else {
             assert_eq!(rec, boxed, "seed {seed}");
         }

@@ -170,7 +170,7 @@ pub enum Recommend {
         sd_weight: f64,
     },
     /// The [`Recommend::Box`] point, or that of a smooth second model (squared
-    /// exponential, one fit from the prior's start) where the run's model extrapolates:
+    /// exponential, one fit from the first start) where the run's model extrapolates:
     /// the second's nearest evaluated point is closer than `ratio` times the first's.
     /// A rough model's box minimum far from every evaluation is an extrapolation (on
     /// Levy-8, of a bowl it cannot see); a minimum among the evaluations is evidence.

@@ -2,6 +2,7 @@
 
 mod samples;
 
+use engram_events::engine::Recommend;
 use engram_events::*;
 use proptest::prelude::*;
 
@@ -121,8 +122,20 @@ fn engine_settings_a_proposal_cannot_run_on_are_refused_by_name() {
             .unwrap()
     };
     type Spoil = fn(&mut engram_events::EngineSettings);
-    let cases: [(&str, Spoil); 5] = [
+    let cases: [(&str, Spoil); 7] = [
         ("engine.kappa", |e| e.kappa = f64::NAN),
+        ("engine.recommend.ratio", |e| {
+            e.recommend = Recommend::Supported {
+                sd_weight: 1.0,
+                ratio: f64::NAN,
+            }
+        }),
+        ("engine.recommend.ratio", |e| {
+            e.recommend = Recommend::Supported {
+                sd_weight: 1.0,
+                ratio: 1.5,
+            }
+        }),
         ("engine.fit.theta_max", |e| {
             e.fit.theta_max = e.fit.theta_min / 2.0
         }),

@@ -199,6 +199,19 @@ fn engine_setting_variants_keep_their_numbers() {
         },
     ];
     assert_eq!(recommend.map(index), [0, 1, 2]);
+    // A variant's fields keep their order too: sd weight, then ratio.
+    let supported = recommend[2];
+    let bytes = bincode::encode_to_vec(supported, bincode::config::standard()).unwrap();
+    let expected: Vec<u8> = [
+        vec![2],
+        1.0f64.to_le_bytes().to_vec(),
+        0.5f64.to_le_bytes().to_vec(),
+    ]
+    .concat();
+    assert_eq!(bytes, expected);
+    let json = serde_json::to_string(&supported).unwrap();
+    assert_eq!(json, r#"{"supported":{"sd_weight":1.0,"ratio":0.5}}"#);
+    assert_eq!(serde_json::from_str::<Recommend>(&json).unwrap(), supported);
     let batch = [BatchStrategy::KrigingBeliever, BatchStrategy::ConstantLiar];
     assert_eq!(batch.map(index), [0, 1]);
     assert_eq!(

@@ -63,7 +63,8 @@ pub enum EngineArg {
     /// The paper's: expected quantile improvement (β = 0.7), Matérn 3/2.
     Eqi,
     /// `engram optimize`'s default: a confidence bound, the kernel selected, told the
-    /// grasps' counts, the recommendation searched over the whole box.
+    /// grasps' counts, the recommendation searched over the whole box (a smooth model's
+    /// where better supported).
     Cb,
 }
 

@@ -101,7 +101,8 @@ pub enum InfillArg {
     /// Expected improvement.
     Ei,
     /// Engram's engine (`engram optimize`'s default): a confidence bound, κ = 3, the
-    /// recommendation searched over the whole box.
+    /// recommendation searched over the whole box (a smooth model's where better
+    /// supported).
     Cb,
 }
 

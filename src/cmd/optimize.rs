@@ -38,7 +38,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0.7)]
     beta: f64,
     /// Acquisition function. Default: Engram's engine, a confidence bound (κ = 3) with
-    /// the recommendation searched over the whole box; `eqi` is the paper's criterion
+    /// the recommendation searched over the whole box (or a smooth model's, where better
+    /// supported by the evaluations); `eqi` is the paper's criterion
     /// (README: "Optimiser" has the benchmark behind the choice).
     #[arg(long, value_enum)]
     infill: Option<InfillArg>,
@@ -86,7 +87,7 @@ pub enum InfillArg {
     /// Expected Improvement.
     Ei,
     /// Confidence bound (κ = 3), kernel selected at each fit, recommendation over the
-    /// whole box: the default.
+    /// whole box (a smooth model's where better supported): the default.
     Cb,
     /// Noisy Expected Improvement over the incumbent.
     Nei,

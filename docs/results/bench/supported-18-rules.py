@@ -52,7 +52,7 @@ RULES.update({
     "near3": lambda f, dim: near(f["ds"], 3) < near(f["dr"], 3),
     "near5": lambda f, dim: near(f["ds"], 5) < near(f["dr"], 5),
     "closer0.5|near3": lambda f, dim: closer(0.5)(f, dim) or near(f["ds"], 3) < near(f["dr"], 3),
-    "closer0.5&near3": lambda f, dim: closer(1.0)(f, dim) and near(f["ds"], 3) < near(f["dr"], 3),
+    "closer&near3": lambda f, dim: closer(1.0)(f, dim) and near(f["ds"], 3) < near(f["dr"], 3),
     "smooth": lambda f, dim: True,
 })
 for h in (0.05, 0.1, 0.2):
