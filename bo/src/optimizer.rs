@@ -577,6 +577,28 @@ impl Optimizer {
         })
     }
 
+    /// The smooth model's box point, the second opinion of [`Recommend::Supported`]:
+    /// `None` at ratio 0 (it could never be taken) or where the smooth fit finds no
+    /// factorable model; any other failure is a bug, and surfaces.
+    fn smooth_point(
+        &self,
+        data: &ModelData,
+        sd_weight: f64,
+        ratio: f64,
+    ) -> Result<Option<Vec<f64>>, BoError> {
+        if ratio <= 0.0 {
+            return Ok(None);
+        }
+        let smooth = match self.smooth_model_on(data) {
+            Err(BoError::Model(GpError::Singular)) => return Ok(None),
+            other => other?,
+        };
+        Ok(smooth.map(|(gp, x, _)| {
+            let mut rng = Rng::stream(self.config.seed, Purpose::FinalModel, 1);
+            recommend::box_minimum(&gp, &x, sd_weight, &mut rng).0
+        }))
+    }
+
     /// A model of the recommendation, its settings the run's changed by `adjust`.
     fn final_fit(
         &self,
@@ -623,29 +645,15 @@ impl Optimizer {
                     }
                     Recommend::Supported { sd_weight, ratio } => {
                         let own = recommend::box_minimum(&gp, &x, sd_weight, &mut search());
-                        // A second opinion: a fit that finds no factorable model leaves
-                        // the run's own point; any other failure is a bug, and surfaces.
-                        let smooth = if ratio > 0.0 {
-                            match self.smooth_model_on(&data) {
-                                Err(BoError::Model(GpError::Singular)) => None,
-                                other => other?,
+                        match self.smooth_point(&data, sd_weight, ratio)? {
+                            Some(other)
+                                if recommend::better_supported(&other, &own.0, &data.x, ratio) =>
+                            {
+                                // Predicted by the run's model, as on a resume.
+                                let m = gp.predict(&other).mean;
+                                (other, m)
                             }
-                        } else {
-                            None
-                        };
-                        match smooth {
-                            Some((smooth, sx, _)) => {
-                                let (other, _) =
-                                    recommend::box_minimum(&smooth, &sx, sd_weight, &mut search());
-                                if recommend::better_supported(&other, &own.0, &data.x, ratio) {
-                                    // Predicted by the run's model, as on a resume.
-                                    let m = gp.predict(&other).mean;
-                                    (other, m)
-                                } else {
-                                    own
-                                }
-                            }
-                            None => own,
+                            _ => own,
                         }
                     }
                 };

@@ -17,10 +17,11 @@ pub fn best_evaluated(gp: &Gp, x: &[Vec<f64>]) -> Point {
 }
 
 /// The point of the box minimising mean + `sd_weight` · sd that a local CMA-ES search
-/// from [`best_evaluated`] finds, kept only if it beats that point by this risk.
+/// from [`best_evaluated`] finds, kept only if it beats that point by this risk (an
+/// empty point and 0 when `x` is empty).
 pub fn box_minimum(gp: &Gp, x: &[Vec<f64>], sd_weight: f64, rng: &mut Rng) -> Point {
     let Some((i, at)) = lowest_mean(gp, x) else {
-        return best_evaluated(gp, x);
+        return (Vec::new(), 0.0);
     };
     let mut risk = |pop: &[Vec<f64>]| -> Vec<f64> {
         gp.predict_many(pop)
